@@ -264,6 +264,26 @@ register(
 )
 
 
+def _table_arguments(p: argparse.ArgumentParser) -> None:
+    from graspgmm.table import add_arguments
+
+    add_arguments(p)
+
+
+def _table(args: argparse.Namespace) -> int:
+    from graspgmm.table import run_cli
+
+    return run_cli(args)
+
+
+register(
+    "table",
+    "regenerate Table I end to end (generate, fit, evaluate every row), resumable",
+    _table_arguments,
+    _table,
+)
+
+
 def _bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch", type=_positive_int, default=200_000, help="plan_batch size")
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic models and queries")

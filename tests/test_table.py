@@ -1,0 +1,183 @@
+"""``graspgmm table``: one cheap row end to end, resume, damaged intermediates, docs markers."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from graspgmm import cli, table
+
+ROW = "barrett_cylinder"
+# A tiny run: ~80 training grasps, K from {2, 3} by success on 10 queries, 20 queries.
+TINY = [
+    "--rows", ROW, "--candidates", "200", "--queries", "20", "--components", "success",
+    "--k-range", "2:3", "--k-step", "1", "--success-queries", "10", "--lift-queries", "0",
+    "--workers", "1", "--no-progress",
+]  # fmt: skip
+
+
+def _opts(graspit_dir: Path) -> table.TableOptions:
+    return table.TableOptions(
+        queries=20,
+        candidates=200,
+        components="success",
+        success_queries=10,
+        k_range=(2, 3),
+        k_step=1,
+        lift_queries=0,
+        workers=1,
+        graspit_dir=graspit_dir,
+        progress=False,
+    )
+
+
+def _md_tables(text: str) -> list[list[list[str]]]:
+    """Markdown tables of ``text`` as lists of rows of cells."""
+    tables, cur = [], []
+    for line in text.splitlines():
+        if line.startswith("|"):
+            cur.append([c.strip() for c in line.strip().strip("|").split("|")])
+        elif cur:
+            tables.append(cur)
+            cur = []
+    if cur:
+        tables.append(cur)
+    return tables
+
+
+def _outputs(out: Path) -> list[Path]:
+    return [
+        out / "data" / f"{ROW}.npz",
+        out / "models" / f"{ROW}.json",
+        out / "eval" / f"{ROW}.json",
+    ]
+
+
+def test_table_end_to_end_resume_and_damage(tmp_path, capsys):
+    out = tmp_path / "run"
+    doc = tmp_path / "results.md"
+    doc.write_text(
+        "# Results\n\nhand-written before\n\n"
+        f"{table.BEGIN_MARKER}\nold table\n{table.END_MARKER}\n\nhand-written after\n"
+    )
+    argv = ["table", "--out", str(out), *TINY, "--write-docs", "--docs", str(doc)]
+    assert cli.main([*argv, "--graspit-dir", str(tmp_path / "nowhere")]) == 0
+    assert f"{ROW}: success" in capsys.readouterr().out
+
+    for p in _outputs(out):
+        assert p.is_file(), p
+    for step in ("generate", "fit", "evaluate"):
+        assert (out / "state" / f"{ROW}.{step}.json").is_file()
+    summary = json.loads((out / "eval" / f"{ROW}.json").read_text())
+    assert summary["queries"] == 20 and summary["hand"] == "barrett"
+    assert summary["components"] in (2, 3)
+    assert summary["core_batch_plan_us"] > 0
+
+    md = (out / "results.md").read_text()
+    first, extra = _md_tables(md)[:2]
+    assert first[0] == list(table.MD_COLUMNS)
+    assert extra[0] == list(table.MD_EXTRA_COLUMNS)
+    assert first[2][0] == ROW and len(first[2]) == len(table.MD_COLUMNS)
+    assert extra[2][0] == ROW and len(extra[2]) == len(table.MD_EXTRA_COLUMNS)
+    assert first[2][4] == str(summary["components"])
+    assert first[2][5] == f"{100 * summary['success_rate']:.1f}%"
+
+    with open(out / "table.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["row"] for r in rows] == [ROW]
+    assert float(rows[0]["success"]) == pytest.approx(summary["success_rate"])
+    data = json.loads((out / "table.json").read_text())
+    assert data["rows"][0]["training_size"] == summary["training_size"]
+    assert data["settings"]["queries"] == 20
+
+    text = doc.read_text()
+    assert text.startswith("# Results\n\nhand-written before\n\n" + table.BEGIN_MARKER)
+    assert text.endswith(table.END_MARKER + "\n\nhand-written after\n")
+    assert "old table" not in text and "| " + ROW + " |" in text
+
+    # A second run does no work: every step skipped, no output rewritten.
+    mtimes = {p: p.stat().st_mtime_ns for p in _outputs(out)}
+    opts = _opts(tmp_path / "nowhere")
+    res = table.build_table(out, table.resolve_rows(ROW), opts)
+    assert [log.status for log in res[0].logs] == ["skipped"] * 3
+    assert {p: p.stat().st_mtime_ns for p in _outputs(out)} == mtimes
+    assert res[0].summary["success_rate"] == summary["success_rate"]
+
+    # A damaged model is refitted (deterministically: the same file), so its evaluation stays.
+    model = out / "models" / f"{ROW}.json"
+    good = model.read_bytes()
+    model.write_text("{ not json")
+    res = table.build_table(out, table.resolve_rows(ROW), opts)
+    assert [log.status for log in res[0].logs] == ["skipped", "redone", "skipped"]
+    assert "damaged" in res[0].logs[1].note
+    assert model.read_bytes() == good
+
+    # A damaged evaluation is redone; a truncated dataset is regenerated (same bytes, so
+    # the fit after it is skipped).
+    (out / "eval" / f"{ROW}.json").write_text("[]")
+    data_file = out / "data" / f"{ROW}.npz"
+    good = data_file.read_bytes()
+    data_file.write_bytes(good[:100])
+    res = table.build_table(out, table.resolve_rows(ROW), opts)
+    assert [log.status for log in res[0].logs] == ["redone", "skipped", "redone"]
+    assert data_file.read_bytes() == good
+    assert res[0].summary["success_rate"] == summary["success_rate"]
+
+    # Other settings: the evaluation alone reruns.
+    opts.queries = 10
+    res = table.build_table(out, table.resolve_rows(ROW), opts)
+    assert [log.status for log in res[0].logs] == ["skipped", "skipped", "redone"]
+    assert res[0].summary["queries"] == 10
+
+
+def test_unavailable_rows_are_noted_without_work(tmp_path, monkeypatch):
+    monkeypatch.setattr(table, "_icub_available", lambda: (False, "cyipopt is not installed"))
+    rows = table.resolve_rows("icub_cylinder,graspit_shoe")
+    res = table.build_table(tmp_path, rows, _opts(tmp_path / "missing"))
+    assert [r.summary for r in res] == [None, None]
+    assert "cyipopt" in res[0].note and "GraspIt!" in res[1].note
+    assert all(log.status == "unavailable" for r in res for log in r.logs)
+    assert not list((tmp_path / "data").iterdir())
+    table.write_outputs(tmp_path, res, _opts(tmp_path / "missing"))
+    md = (tmp_path / "results.md").read_text()
+    assert "`icub_cylinder`: iCub rows need cyipopt/Ipopt" in md
+    assert "(90%)" in md  # the paper's iCub cylinder success beside our empty cell
+
+
+def test_resolve_rows():
+    names = [r.name for r in table.resolve_rows("table")]
+    assert names == [
+        "icub_cylinder",
+        "icub_cuboid",
+        "barrett_ashtray",
+        "barrett_shoe",
+        "barrett_joystick",
+        "barrett_airplane",
+    ]
+    assert [r.name for r in table.resolve_rows("graspit,barrett_shoe")] == [
+        "barrett_shoe",
+        "graspit_ashtray",
+        "graspit_shoe",
+        "graspit_airplane",
+    ]
+    assert len(table.resolve_rows("all")) == 9
+    with pytest.raises(table.TableError, match="unknown row"):
+        table.resolve_rows("barrett_teapot")
+    assert table.resolve_rows("barrett_sphere")[0].size == table.DEFAULT_CANDIDATES
+
+
+def test_splice_docs(tmp_path):
+    doc = tmp_path / "r.md"
+    doc.write_text("# R\n\nkeep\n")
+    table.splice_docs(doc, "## T\n\nnew\n")
+    assert (
+        doc.read_text() == f"# R\n\nkeep\n\n{table.BEGIN_MARKER}\n## T\n\nnew\n{table.END_MARKER}\n"
+    )
+    table.splice_docs(doc, "## T2\n")
+    assert doc.read_text() == f"# R\n\nkeep\n\n{table.BEGIN_MARKER}\n## T2\n{table.END_MARKER}\n"
+    doc.write_text(f"x\n{table.END_MARKER}\n{table.BEGIN_MARKER}\n")
+    with pytest.raises(table.TableError, match="exactly one"):
+        table.splice_docs(doc, "s")
