@@ -123,3 +123,94 @@ def test_convex_decomposition_scene_closes_like_the_mesh(hand, tmp_path):
     # A box decomposes into (nearly) itself: the fingers stop at nearly the same angles.
     np.testing.assert_allclose(out["mesh"], out["decomposition"], atol=np.radians(3))
     assert list(tmp_path.glob("*.npz"))
+
+
+# ------------------------------------------------------------ collision margins
+
+_BOX_HAND_URDF = """<robot name="probe">
+<link name="base"><inertial><mass value="0.1"/>
+<inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
+<collision><origin xyz="0 0 0.01"/><geometry><box size="0.02 0.02 0.02"/></geometry></collision>
+</link>
+<link name="tip"><inertial><mass value="0.1"/>
+<inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
+<collision><origin xyz="0 0 0.01"/><geometry><mesh filename="cube.obj"/></geometry></collision>
+</link>
+<joint name="j" type="revolute"><parent link="base"/><child link="tip"/>
+<origin xyz="0.5 0 0"/><axis xyz="0 1 0"/>
+<limit lower="0" upper="1" effort="1" velocity="1"/></joint>
+</robot>"""
+
+
+@pytest.fixture(scope="module")
+def probe_hand(tmp_path_factory):
+    """A two-link 'hand': a 2 cm box primitive (base) and a 2 cm convex-mesh cube (tip)."""
+    from graspgmm.hands.base import ClosingStage, Finger, Hand, Joint
+
+    d = tmp_path_factory.mktemp("probe")
+    trimesh.creation.box((0.02, 0.02, 0.02)).export(d / "cube.obj")
+    (d / "probe.urdf").write_text(_BOX_HAND_URDF)
+    stage = ClosingStage(rates={"j": 1.0}, halt_links=("tip",))
+    return Hand(
+        name="probe",
+        urdf_path=d / "probe.urdf",
+        palm_link="base",
+        palm_offset=np.array([0.0, 0, 0, 0, 0, 0, 1]),
+        joints=(Joint("j", 0.0, 1.0),),
+        output_joints=("j",),
+        pregrasp={"j": 0.0},
+        fingers=(Finger("f", ("tip",), (stage,)),),
+        contact_links=("base", "tip"),
+    )
+
+
+_MARGIN_OBJECTS = {
+    # flat-topped or with a vertex on the z axis, so the true gap below is exact
+    "sphere": lambda: trimesh.creation.icosphere(3, 0.05),
+    "cylinder": lambda: trimesh.creation.cylinder(0.03, 0.1, sections=64),
+    "box": lambda: trimesh.creation.box((0.1, 0.08, 0.06)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(_MARGIN_OBJECTS))
+def test_distances_are_geometric_despite_collision_margins(probe_hand, name):
+    """A box primitive and a convex-mesh link at known gaps: every distance is the true one.
+
+    Without the correction PyBullet reads 1 mm short for the box (the triangle mesh's
+    margin) and 2 mm short for the convex mesh (both margins).
+    """
+    mesh = _MARGIN_OBJECTS[name]()
+    top = mesh.bounds[1][2]
+    with Scene(probe_hand, object_from_mesh(mesh, name)) as scene:
+        assert scene.margins()["tip"] == pytest.approx(0.001)
+        assert scene.margins()["base"] == 0.0
+        base, tip = scene._link_index["base"], scene._link_index["tip"]
+        # (not exactly 0: coplanar faces in exact contact are degenerate for the points)
+        for gap in (0.005, 5e-4, 1e-4, -5e-4, -0.002):
+            # the box link above the top (the tip link 0.5 m away), then the other way round
+            for x, link in ((0.0, base), (-0.5, tip)):
+                scene.place(np.r_[x, 0, top + gap, 0, 0, 0, 1], np.zeros(1))
+                for hull in (False, True):
+                    d = scene.link_distances(hull=hull)[link]
+                    assert d == pytest.approx(gap, abs=1e-5), (link, hull, gap)
+                assert scene.clearance() == pytest.approx(gap, abs=1e-5)
+                if 0 <= gap <= 2 * scene.contact_tolerance:
+                    c = scene.contacts()
+                    assert len(c) >= 1
+                    assert c.distances.min() == pytest.approx(gap, abs=1e-5)
+                    if name != "sphere":  # flat top: every contact point on it
+                        np.testing.assert_allclose(c.distances, gap, atol=1e-5)
+                        np.testing.assert_allclose(c.points[:, 2], top, atol=1e-5)
+
+
+def test_approach_stops_at_a_true_contact(probe_hand):
+    """The approach's stop test uses geometric distances: it halts within the tolerance."""
+    mesh = trimesh.creation.box((0.1, 0.1, 0.1))
+    with Scene(probe_hand, object_from_mesh(mesh, "box")) as scene:
+        # palm z (the approach direction) points up; the box link starts 2 cm below the object
+        scene.place(np.r_[0, 0, -0.05 - 0.02 - 0.02, 0, 0, 0, 1], np.zeros(1))
+        travel = scene.approach()
+        assert travel is not None
+        gap = -0.05 - (scene.palm_pose()[2] + 0.02)
+        assert 0.0 <= gap <= scene.contact_tolerance + 1e-6
+        assert scene.clearance() == pytest.approx(gap, abs=1e-5)

@@ -16,7 +16,9 @@ the bound is zero), and a step that ends in penetration is bisected back to cont
 takes a few tens of cheap queries instead of a dense sweep of exact distances.
 
 The object's hull is an extra static body that takes part in no collision (filter mask 0) and
-has no visual; a caller that wants a free, dynamic object (a lift test) creates its own body in
+has no visual. Every distance is read through :meth:`Scene.closest_points`, which adds back the
+collision margins PyBullet pads meshes with (1 mm per mesh shape), so distances are geometric.
+A caller that wants a free, dynamic object (a lift test) creates its own body in
 ``scene._cid`` and keeps using :meth:`Scene.contacts` etc. only for the static one.
 """
 
@@ -226,6 +228,7 @@ class Scene:
             parent[j] = info[16]
             jtype[j] = info[2]
         self._link_name = {v: k for k, v in self._link_index.items()}
+        self._margin_offsets()
         missing = [n for n in self.hand.joint_names if n not in joint_index]
         missing += [n for n in self.hand.contact_links if n not in self._link_index]
         missing += [n for f in self.hand.fingers for n in f.links if n not in self._link_index]
@@ -256,6 +259,90 @@ class Scene:
         self._palm_to_base = pb.invertTransform(*self._base_to_palm)
         self._speed_bounds()
         self._q = np.zeros(len(self._jidx))
+
+    def _shape_offset(self, body: int, link: int) -> float:
+        """Distance PyBullet's margin hides for one link's collision shape (m).
+
+        Bullet pads convex meshes and triangle meshes by their collision margin (PyBullet's
+        default 1 mm, not changeable for a multibody's links) and reports distances less
+        the padding. Boxes, spheres, capsules and cylinders embed their margin in the shape,
+        so they need no correction. A link mixing both kinds is counted as padded.
+        """
+        cid = self._cid
+        shapes = pb.getCollisionShapeData(body, link, physicsClientId=cid)
+        if not any(sh[2] == pb.GEOM_MESH for sh in shapes):
+            return 0.0
+        return float(pb.getDynamicsInfo(body, link, physicsClientId=cid)[-1])
+
+    def _margin_offsets(self) -> None:
+        cid = self._cid
+        self._offset = {
+            body: {
+                li: self._shape_offset(body, li)
+                for li in range(-1, pb.getNumJoints(body, physicsClientId=cid))
+            }
+            for body in (self.hand_id, self.object_id, self.hull_id)
+        }
+        hand_max = max(self._offset[self.hand_id].values())
+        self._max_offset = {
+            body: hand_max + max(self._offset[body].values())
+            for body in (self.object_id, self.hull_id)
+        }
+
+    def margins(self) -> dict[str, float]:
+        """The collision-margin padding added back to PyBullet's distances (m).
+
+        Keys: the hand's link names, ``"object"`` and ``"hull"`` (the object's largest).
+        A hand-object distance is PyBullet's value plus the two shapes' entries.
+        """
+        out = {name: self._offset[self.hand_id][li] for name, li in self._link_index.items()}
+        out["object"] = max(self._offset[self.object_id].values())
+        out["hull"] = max(self._offset[self.hull_id].values())
+        return out
+
+    def closest_points(
+        self, distance: float, *, hull: bool = False, link: int | None = None
+    ) -> list[tuple[int, np.ndarray, np.ndarray, float]]:
+        """Hand-object closest points within a true distance, margins added back.
+
+        Every distance :class:`Scene` reports goes through here: PyBullet's
+        ``getClosestPoints`` is asked ``distance`` plus the largest padding, and each
+        point's distance gets its two shapes' padding (:meth:`margins`) added back, so it
+        is the geometric distance. Points on the object are moved back onto its unpadded
+        surface.
+
+        Parameters
+        ----------
+        distance : float
+            Largest true distance returned (m).
+        hull : bool
+            Query the object's convex hull instead of the object.
+        link : int, optional
+            Only this PyBullet link index of the hand.
+
+        Returns
+        -------
+        list of (link, point, normal, distance)
+            Hand link index, point on the object (3,), PyBullet's normal on the object
+            (3,, from the object towards the hand) and the signed distance (m).
+        """
+        body = self.hull_id if hull else self.object_id
+        kw = {} if link is None else {"linkIndexA": link}
+        hand_off, body_off = self._offset[self.hand_id], self._offset[body]
+        out = []
+        for c in pb.getClosestPoints(
+            self.hand_id,
+            body,
+            distance + self._max_offset[body],
+            physicsClientId=self._cid,
+            **kw,
+        ):
+            ob = body_off.get(c[4], 0.0)
+            d = c[8] + hand_off.get(c[3], 0.0) + ob
+            if d <= distance:
+                n = np.asarray(c[7], dtype=float)
+                out.append((c[3], np.asarray(c[6], dtype=float) - ob * n, n, d))
+        return out
 
     def _link_origin(self, link: int) -> np.ndarray:
         if link == -1:
@@ -329,20 +416,14 @@ class Scene:
 
     # ---------------------------------------------------------------- queries
 
-    def _closest(self, margin: float, body: int | None = None) -> list:
-        body = self.object_id if body is None else body
-        return pb.getClosestPoints(self.hand_id, body, margin, physicsClientId=self._cid)
-
     def near_link_distances(self, margin: float) -> dict[int, float]:
         """Exact smallest distance per link within ``margin``, asking only links whose distance
         to the convex hull (a lower bound) is within ``margin``."""
         out: dict[int, float] = {}
         for li, d in self.link_distances(margin, hull=True).items():
             if d <= margin:
-                for c in pb.getClosestPoints(
-                    self.hand_id, self.object_id, margin, linkIndexA=li, physicsClientId=self._cid
-                ):
-                    out[li] = min(out.get(li, np.inf), c[8])
+                for _, _, _, dc in self.closest_points(margin, link=li):
+                    out[li] = min(out.get(li, np.inf), dc)
         return out
 
     def link_distances(
@@ -354,8 +435,7 @@ class Scene:
         """
         out: dict[int, float] = {}
         m = self.query_margin if margin is None else margin
-        for c in self._closest(m, self.hull_id if hull else None):
-            li, d = c[3], c[8]
+        for li, _, _, d in self.closest_points(m, hull=hull):
             if d < out.get(li, np.inf):
                 out[li] = d
         return out
@@ -430,19 +510,12 @@ class Scene:
         per_link: dict[int, list] = {}
         # Only links within tol of the hull can touch the object: ask those one by one.
         near = [li for li, d in self.link_distances(tol, hull=True).items() if d <= tol]
-        points = [
-            c
-            for li in near
-            if li in allowed
-            for c in pb.getClosestPoints(
-                self.hand_id, self.object_id, tol, linkIndexA=li, physicsClientId=self._cid
-            )
-        ]
-        for c in points:
-            n = -np.asarray(c[7])  # contactNormalOnB points from the object to the hand
+        points = [c for li in near if li in allowed for c in self.closest_points(tol, link=li)]
+        for li, point, normal_on_object, d in points:
+            n = -normal_on_object  # contactNormalOnB points from the object to the hand
             if not np.all(np.isfinite(n)) or np.linalg.norm(n) < 0.5:
                 continue
-            per_link.setdefault(c[3], []).append((np.asarray(c[6]), n / np.linalg.norm(n), c[8]))
+            per_link.setdefault(li, []).append((point, n / np.linalg.norm(n), d))
         pts, nrm, links, dist = [], [], [], []
         for li in sorted(per_link):
             # A concave mesh reports one point per touching triangle; points of one link closer
@@ -497,10 +570,8 @@ class Scene:
         for li in links:
             b = bound.get(li, self.query_margin)
             if b <= tol:
-                for c in pb.getClosestPoints(
-                    self.hand_id, self.object_id, tol, linkIndexA=li, physicsClientId=self._cid
-                ):
-                    best = min(best, c[8])
+                for _, _, _, dc in self.closest_points(tol, link=li):
+                    best = min(best, dc)
                 best = min(best, max(b, 1.5 * tol)) if best > tol else best
             else:
                 best = min(best, b)
@@ -596,14 +667,8 @@ class Scene:
             for st in active:
                 for li in st["moving"]:
                     if bound.get(li, np.inf) <= tol:
-                        for c in pb.getClosestPoints(
-                            self.hand_id,
-                            self.object_id,
-                            tol,
-                            linkIndexA=li,
-                            physicsClientId=self._cid,
-                        ):
-                            exact[li] = min(exact.get(li, np.inf), c[8])
+                        for _, _, _, dc in self.closest_points(tol, link=li):
+                            exact[li] = min(exact.get(li, np.inf), dc)
             for st in active:
                 # Exact distance where within tol, otherwise the hull's lower bound (at least
                 # tol, since the exact query found nothing nearer).

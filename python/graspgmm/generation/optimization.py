@@ -855,19 +855,6 @@ class ICubOptimizationTask:
             self._scene = Scene(self.hand.hand, self._grasp_obj)
         return self._scene
 
-    def _margin(self, link: int) -> float:
-        import pybullet as pb
-
-        sc = self.scene
-        return float(pb.getDynamicsInfo(sc.hand_id, link, physicsClientId=sc._cid)[-1])
-
-    @property
-    def _object_margin(self) -> float:
-        import pybullet as pb
-
-        sc = self.scene
-        return float(pb.getDynamicsInfo(sc.hull_id, -1, physicsClientId=sc._cid)[-1])
-
     def metadata(self) -> dict:
         """Run description stored in the dataset."""
         return {
@@ -903,8 +890,6 @@ class ICubOptimizationTask:
             ``points`` and ``normals`` (3, 3; normals into the object), ``epsilon``, ``pose``
             (7,) and ``joint_angles`` (11,).
         """
-        import pybullet as pb
-
         from graspgmm import quality
 
         scene = self.scene
@@ -917,28 +902,21 @@ class ICubOptimizationTask:
         scene.set_joints(joints)
         # The superquadric is convex, so distances to the scene's convex-hull body are exact
         # signed distances to the object (the concave triangle mesh reports per triangle).
-        # PyBullet reports convex-shape distances less both shapes' collision margins
-        # (1 mm each by default); add them back to get geometric distances.
-        dist = {
-            li: d + self._margin(li) + self._object_margin
-            for li, d in scene.link_distances(margin=0.01, hull=True).items()
-        }
+        # Scene adds PyBullet's collision margins back, so these are geometric distances.
+        dist = scene.link_distances(margin=0.01, hull=True)
         penetration = max(0.0, -min(dist.values())) if dist else 0.0
         # link name -> PyBullet index, from the scene (an adapter: Scene has no public map)
         link_index = scene._link_index
         points, gaps = [], []
         for link in FINGERTIP_LINKS:
-            li = link_index[link]
-            cps = pb.getClosestPoints(
-                scene.hand_id, scene.hull_id, 0.01, linkIndexA=li, physicsClientId=scene._cid
-            )
+            cps = scene.closest_points(0.01, hull=True, link=link_index[link])
             if not cps:
                 gaps.append(np.inf)
                 points.append(np.full(3, np.nan))
                 continue
-            best = min(cps, key=lambda c: c[8])
-            gaps.append(abs(best[8] + self._margin(li) + self._object_margin))
-            points.append(np.array(best[6]))
+            best = min(cps, key=lambda c: c[3])
+            gaps.append(abs(best[3]))
+            points.append(best[1])
         points = np.array(points)
         gaps = np.array(gaps)
         ok_geom = penetration <= self.limits.max_penetration and np.all(
