@@ -56,7 +56,7 @@ def _outputs(out: Path) -> list[Path]:
     ]
 
 
-def test_table_end_to_end_resume_and_damage(tmp_path, capsys):
+def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
     out = tmp_path / "run"
     doc = tmp_path / "results.md"
     doc.write_text(
@@ -131,6 +131,25 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys):
     res = table.build_table(out, table.resolve_rows(ROW), opts)
     assert [log.status for log in res[0].logs] == ["skipped", "skipped", "redone"]
     assert res[0].summary["queries"] == 10
+
+    # Once evaluate() takes check_geometry (issue 7), a rerun adds the check-on evaluation
+    # and redoes nothing else.
+    import graspgmm.evaluation as evaluation
+
+    orig, calls = evaluation.evaluate, []
+
+    def with_check(model_path, *, check_geometry=False, **kwargs):
+        calls.append(check_geometry)
+        return orig(model_path, **kwargs)
+
+    monkeypatch.setattr(evaluation, "evaluate", with_check)
+    res = table.build_table(out, table.resolve_rows(ROW), opts)
+    assert [log.status for log in res[0].logs] == ["skipped"] * 3 + ["ran"]
+    assert calls == [True]
+    assert (out / "eval" / f"{ROW}.checked.json").is_file()
+    table.write_outputs(out, res, opts)
+    extra = _md_tables((out / "results.md").read_text())[1]
+    assert "–" not in extra[2][1]  # success with the check off / on, both filled
 
 
 def test_unavailable_rows_are_noted_without_work(tmp_path, monkeypatch):

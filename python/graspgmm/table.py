@@ -91,6 +91,8 @@ DEFAULT_STARTS = 1500
 DEFAULT_QUERIES = 3000
 DEFAULT_SUCCESS_QUERIES = 300
 DEFAULT_LIFT_QUERIES = 100
+DEFAULT_K_RANGE = (5, 80)
+DEFAULT_K_STEP = 5
 #: Candidates for an ad-hoc Barrett row on another built-in object (``barrett_<object>``).
 DEFAULT_CANDIDATES = 2000
 
@@ -289,8 +291,8 @@ class TableOptions:
     candidates_scale: float = 1.0
     components: str = "success"
     success_queries: int = DEFAULT_SUCCESS_QUERIES
-    k_range: tuple[int, int] = (5, 80)
-    k_step: int = 5
+    k_range: tuple[int, int] = DEFAULT_K_RANGE
+    k_step: int = DEFAULT_K_STEP
     encoding: str = "rot6"
     seed: int = 0
     sigma: float = 1.0
@@ -769,7 +771,9 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
             "seed": opts.seed,
             "sigma": opts.sigma,
             "lift_queries": min(opts.lift_queries, opts.queries),
-            "check_geometry": check,
+            # False and None (evaluate() without the option) are the same evaluation, so the
+            # check-off step survives the option's arrival.
+            "check_geometry": bool(check),
             "graspgmm": graspgmm.__version__,
         }
         step = _Step(state, row.name, name, target, eval_inputs)
@@ -860,8 +864,9 @@ def estimate_full_seconds(rec: dict, opts: TableOptions, row: Row) -> float | No
     """Linear extrapolation of a measured row to the default settings.
 
     Generation scales with the candidates (starts), the evaluations with the queries and the
-    success-based fit with ``--success-queries`` (the sweep's own EM time is counted as if it
-    scaled too, so this errs high for the fit). ``None`` when a step did not run.
+    success-based fit with ``--success-queries`` and the number of K in the sweep (the EM time
+    of the sweep is counted as if it scaled with the queries too, so this errs high for the
+    fit). ``None`` when a step did not run.
     """
     parts = [rec["seconds_generate"], rec["seconds_fit"], rec["seconds_evaluate"]]
     if any(x is None for x in parts) or not rec.get("generator_size") or not rec.get("queries"):
@@ -869,7 +874,12 @@ def estimate_full_seconds(rec: dict, opts: TableOptions, row: Row) -> float | No
     gen = parts[0] * row.size / rec["generator_size"]
     fit = parts[1]
     if opts.components == "success":
+
+        def n_k(lo: int, hi: int, step: int) -> int:
+            return len(set(range(lo, hi + 1, step)) | {hi})
+
         fit *= DEFAULT_SUCCESS_QUERIES / opts.success_queries
+        fit *= n_k(*DEFAULT_K_RANGE, DEFAULT_K_STEP) / n_k(*opts.k_range, opts.k_step)
     ev = parts[2] * DEFAULT_QUERIES / rec["queries"]
     if rec["seconds_evaluate_checked"] is not None:
         ev += rec["seconds_evaluate_checked"] * DEFAULT_QUERIES / rec["queries"]
@@ -1120,11 +1130,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--k-range",
         type=_k_range,
-        default=(5, 80),
+        default=DEFAULT_K_RANGE,
         metavar="LO:HI",
         help="sweep range of the K choice (default 5:80)",
     )
-    p.add_argument("--k-step", type=positive_int, default=5, help="sweep step (default 5)")
+    p.add_argument(
+        "--k-step", type=positive_int, default=DEFAULT_K_STEP, help="sweep step (default 5)"
+    )
     p.add_argument(
         "--encoding",
         choices=graspgmm.ENCODINGS,
