@@ -542,6 +542,7 @@ def to_model(
     n_query: int,
     encoding: str | None,
     metadata: Mapping[str, Any],
+    geometry: Mapping[str, Any] | None = None,
 ) -> graspgmm.GmmModel:
     """The fitted mixture as the core's model.
 
@@ -560,8 +561,14 @@ def to_model(
     encoding : str or None
     metadata : mapping
         Must hold ``hand``, ``object`` (str) and ``training_size`` (int); any JSON value else.
+    geometry : mapping, optional
+        The model file's ``geometry`` section (docs/geometry-format.md), from
+        :func:`graspgmm.geometry.export_geometry`; None writes none.
     """
     d = gmm.means_.shape[1]
+    # Only passed when given, so that a model without geometry needs nothing of the core
+    # beyond the constructor it always had.
+    extra = {} if geometry is None else {"geometry": dict(geometry)}
     try:
         return graspgmm.GmmModel(
             np.asarray(gmm.weights_, dtype=np.float64),
@@ -573,6 +580,7 @@ def to_model(
             normalization.scale,
             encoding,
             dict(metadata),
+            **extra,
         )
     except graspgmm.ModelError as exc:
         raise FittingError(f"the fitted mixture is not a valid model: {exc}") from None
@@ -618,6 +626,8 @@ class FitResult:
     fits: SweepResult | None = field(repr=False, default=None)
     encoding: str = DEFAULT_ENCODING
     base_metadata: dict = field(repr=False, default_factory=dict)
+    #: The ``geometry`` section every exported model carries (None: none).
+    geometry: dict | None = field(repr=False, default=None)
 
     def model_for(self, k: int, rule: str = "sweep") -> graspgmm.GmmModel:
         """The full-data fit of the sweep at K, exported like :attr:`model`.
@@ -641,7 +651,7 @@ class FitResult:
             }
         )
         n_query = 3 + graspgmm.encoding_dim(self.encoding)
-        return to_model(gmm, self.normalization, n_query, self.encoding, md)
+        return to_model(gmm, self.normalization, n_query, self.encoding, md, self.geometry)
 
 
 def _file_sha256(path: Path) -> str:
@@ -1033,13 +1043,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="processes for the sweep (default 1); the model does not depend on it",
     )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument(
+        "--no-geometry",
+        action="store_true",
+        help="leave out the hand and object collision geometry the model carries by default "
+        "(docs/geometry-format.md)",
+    )
+
+
+def _core_takes_geometry() -> bool:
+    """Whether the compiled core's GmmModel accepts a ``geometry`` section."""
+    return hasattr(graspgmm.GmmModel, "geometry")
 
 
 def fit_from_args(args: argparse.Namespace, components: str | None = None):
     """Load ``args.data`` and fit it with the ``graspgmm fit`` options in ``args``.
 
     ``components`` overrides ``args.components`` (the CLI's success rule fits the "auto" sweep
-    first). Returns ``(dataset, FitResult)``.
+    first). Returns ``(dataset, FitResult)``. Unless ``args.no_geometry``, the result's models
+    carry the ``geometry`` section of the dataset's hand and object
+    (:func:`graspgmm.geometry.geometry_for_metadata`; CoACD parts of concave objects are cached
+    on disk, so a refit costs milliseconds).
     """
     from graspgmm.dataset import GraspDataset
 
@@ -1060,6 +1084,18 @@ def fit_from_args(args: argparse.Namespace, components: str | None = None):
         progress=not args.no_progress,
         dataset_sha256=_file_sha256(args.data),
     )
+    # After the fit, so that bad options fail before any mesh work; a core built before the
+    # geometry section existed gets the model without it.
+    if not getattr(args, "no_geometry", False) and _core_takes_geometry():
+        from graspgmm.geometry import geometry_for_metadata
+
+        try:
+            result.geometry = geometry_for_metadata(ds.metadata)
+        except (ValueError, OSError) as exc:
+            raise FittingError(
+                f"cannot export the hand and object geometry ({exc}); --no-geometry fits without it"
+            ) from None
+        result.model = result.model_for(result.k, result.rule)
     return ds, result
 
 
