@@ -212,7 +212,9 @@ def _link_collisions(hand: Hand, tree: KinematicTree) -> dict[str, list[np.ndarr
             if shape is None:
                 raise GeometryError(f"{hand.urdf_path}: {what} has no geometry")
             if shape.tag == "box":
-                pts = _box_points(_parse_floats(shape.get("size"), 3, (), f"{what} box size"))
+                pts = _box_points(
+                    _parse_floats(shape.get("size"), 3, [np.nan] * 3, f"{what} box size")
+                )
             elif shape.tag == "cylinder":
                 pts = _cylinder_points(
                     float(shape.get("radius", "nan")), float(shape.get("length", "nan"))
