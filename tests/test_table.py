@@ -84,6 +84,7 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
     assert extra[2][0] == ROW and len(extra[2]) == len(table.MD_EXTRA_COLUMNS)
     assert first[2][4] == str(summary["components"])
     assert first[2][5] == f"{100 * summary['success_rate']:.1f}%"
+    assert f"graspgmm table --out DIR --rows {ROW} --queries 20 --candidates 200" in md
 
     with open(out / "table.csv", newline="") as f:
         rows = list(csv.DictReader(f))

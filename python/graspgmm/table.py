@@ -74,6 +74,7 @@ __all__ = [
     "TableOptions",
     "add_arguments",
     "build_table",
+    "command_line",
     "estimate_full_seconds",
     "resolve_rows",
     "run_cli",
@@ -1001,13 +1002,45 @@ def render_markdown(
         )
     if notes:
         lines += [*[f"* {n}" for n in notes], ""]
-    lines.append(
-        "Files of the run: `data/<row>.npz`, `models/<row>.json`, `eval/<row>.json`, "
-        "`table.csv`, `table.json`; reproduce with `graspgmm table --out DIR` and the options "
-        "above."
-    )
-    lines.append("")
+    lines += [
+        "Reproduce (a rerun into the same folder skips every finished step):",
+        "",
+        "```",
+        command_line([r.row for r in results], opts),
+        "```",
+        "",
+        "Files of the run: `data/<row>.npz`, `models/<row>.json`, `eval/<row>.json` (and "
+        "`<row>.checked.json`), `state/` (one manifest per step), `table.csv`, `table.json`.",
+        "",
+    ]
     return "\n".join(lines)
+
+
+def command_line(rows: Sequence[Row], opts: TableOptions) -> str:
+    """The ``graspgmm table`` command that reproduces ``opts`` on ``rows``."""
+    args = ["graspgmm table --out DIR", f"--rows {','.join(r.name for r in rows)}"]
+    defaults = TableOptions()
+    flags = {
+        "queries": "--queries",
+        "starts": "--starts",
+        "candidates": "--candidates",
+        "candidates_scale": "--candidates-scale",
+        "components": "--components",
+        "success_queries": "--success-queries",
+        "k_step": "--k-step",
+        "encoding": "--encoding",
+        "seed": "--seed",
+        "sigma": "--sigma",
+        "lift_queries": "--lift-queries",
+    }
+    for key, flag in flags.items():
+        value = getattr(opts, key)
+        if value != getattr(defaults, key):
+            args.append(f"{flag} {value:g}" if isinstance(value, float) else f"{flag} {value}")
+    if tuple(opts.k_range) != tuple(defaults.k_range):
+        args.append(f"--k-range {opts.k_range[0]}:{opts.k_range[1]}")
+    args.append(f"--workers {opts.workers}")
+    return " ".join(args)
 
 
 def splice_docs(doc: Path, section: str) -> None:
