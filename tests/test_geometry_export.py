@@ -333,10 +333,140 @@ def _winding_numbers(mesh, points: np.ndarray) -> np.ndarray:
 
 def test_convex_object_is_one_hull():
     obj = load_object("cylinder")
+    assert len(obj.mesh.convex_hull.vertices) <= geometry.MAX_OBJECT_HULL_VERTICES
     geom = geometry.export_geometry(get_hand("barrett"), obj)
     (hull,) = geom["object"]["hulls"]
     np.testing.assert_array_equal(np.asarray(hull), obj.mesh.convex_hull.vertices)
     assert geom["object"]["name"] == "cylinder"
+
+
+def _closest_on_triangles(p, a, b, c) -> np.ndarray:
+    """Closest points of triangles (a, b, c) (T, 3) to points p (N, 3); shape (N, T, 3).
+
+    The Voronoi-region test of Ericson's Real-Time Collision Detection, section 5.1.5.
+    """
+    p, a, b, c = p[:, None], a[None], b[None], c[None]
+    ab, ac = b - a, c - a
+
+    def dot(x, y):
+        return np.einsum("...i,...i->...", x, y)
+
+    d1, d2 = dot(ab, p - a), dot(ac, p - a)
+    d3, d4 = dot(ab, p - b), dot(ac, p - b)
+    d5, d6 = dot(ab, p - c), dot(ac, p - c)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = va + vb + vc
+        out = a + ab * (vb / den)[..., None] + ac * (vc / den)[..., None]
+        regions = [  # lowest priority first; each overrides the ones before
+            (
+                (va <= 0) & (d4 >= d3) & (d5 >= d6),
+                b + (c - b) * ((d4 - d3) / (d4 - d3 + d5 - d6))[..., None],
+            ),
+            ((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + ac * (d2 / (d2 - d6))[..., None]),
+            ((d6 >= 0) & (d5 <= d6), c + 0 * p),
+            ((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + ab * (d1 / (d1 - d3))[..., None]),
+            ((d3 >= 0) & (d4 <= d3), b + 0 * p),
+            ((d1 <= 0) & (d2 <= 0), a + 0 * p),
+        ]
+        for mask, q in regions:
+            out = np.where(mask[..., None], q, out)
+    return out
+
+
+def _hull_distance(hull_points, points) -> np.ndarray:
+    """Euclidean distance of each point (N, 3) to the solid convex hull of ``hull_points``."""
+    h = ConvexHull(np.asarray(hull_points))
+    d = np.zeros(len(points))
+    out = np.flatnonzero(np.max(points @ h.equations[:, :3].T + h.equations[:, 3], axis=1) > 0)
+    a, b, c = (h.points[h.simplices][:, k] for k in range(3))
+    for s in range(0, len(out), 256):
+        idx = out[s : s + 256]
+        q = _closest_on_triangles(points[idx], a, b, c)
+        d[idx] = np.min(np.linalg.norm(q - points[idx][:, None], axis=2), axis=1)
+    return d
+
+
+def test_hull_distance_reference():
+    # against plane offsets (a lower bound) and the nearest of many points sampled on the
+    # hull's surface (an upper bound, loose by the sampling's spacing)
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(2)
+    verts = rng.normal(size=(30, 3))
+    pts = 2 * rng.normal(size=(300, 3))
+    d = _hull_distance(verts, pts)
+    h = ConvexHull(verts)
+    excess = np.max(pts @ h.equations[:, :3].T + h.equations[:, 3], axis=1)
+    outside = excess > 0
+    assert np.all(d[~outside] == 0) and np.all(d[outside] >= excess[outside] - 1e-12)
+    tri = verts[h.simplices]
+    r = rng.random((400_000, 2))
+    r[r.sum(axis=1) > 1] = 1 - r[r.sum(axis=1) > 1]
+    f = rng.integers(0, len(tri), len(r))
+    surf = tri[f, 0] + r[:, :1] * (tri[f, 1] - tri[f, 0]) + r[:, 1:] * (tri[f, 2] - tri[f, 0])
+    sampled = cKDTree(np.vstack([surf, verts])).query(pts[outside])[0]
+    assert np.all(d[outside] <= sampled + 1e-12)
+    assert np.max(sampled - d[outside]) < 0.03
+
+
+# The documented bound (docs/geometry-format.md) on how far the original hull vertices lie
+# outside the thinned object hulls at the default cap; measured 0.46 mm (iCub cylinder) and
+# 0.20 mm (built-in shoe).
+OBJECT_THINNING_BOUND = 0.5e-3
+
+
+def _thinning_cases():
+    from graspgmm.objects import object_from_mesh
+    from graspgmm.superquadric import cylinder
+
+    sq = cylinder()
+    return {
+        "icub-cylinder": object_from_mesh(sq.mesh, sq.name, source="superquadric"),
+        "shoe": load_object("shoe"),
+    }
+
+
+@pytest.mark.parametrize("name", ["icub-cylinder", pytest.param("shoe", marks=pytest.mark.slow)])
+def test_object_hulls_are_capped_and_stay_close(name, tmp_path):
+    obj = _thinning_cases()[name]
+    cap = geometry.MAX_OBJECT_HULL_VERTICES
+    geom = geometry.export_geometry(get_hand("barrett"), obj, decomposition_cache=tmp_path)
+    hulls = [np.asarray(h) for h in geom["object"]["hulls"]]
+    # the originals, as the exporter gets them: the convex hull, or the same CoACD parts
+    if name == "icub-cylinder":
+        originals = [np.asarray(obj.mesh.convex_hull.vertices)]
+    else:
+        parts = geometry.convex_decomposition(obj, cache_dir=tmp_path)
+        originals = [np.asarray(p.vertices) for p in parts]
+    assert len(hulls) == len(originals)
+    assert max(len(o) for o in originals) > cap  # the cap has work to do
+    worst = 0.0
+    for hull, orig in zip(hulls, originals, strict=True):
+        assert 4 <= len(hull) <= cap
+        if len(orig) <= cap:
+            np.testing.assert_array_equal(hull, orig)
+            continue
+        # a subset of the original's vertices, so inside it ...
+        assert np.all(np.min(np.linalg.norm(hull[:, None] - orig[None], axis=2), axis=1) == 0)
+        # ... and the original's vertices are within the bound of it
+        worst = max(worst, float(np.max(_hull_distance(hull, orig))))
+    assert 0 < worst < OBJECT_THINNING_BOUND, worst
+    print(f"{name}: {max(map(len, originals))} -> {max(map(len, hulls))} vertices, {worst:.2e} m")
+
+
+def test_object_hull_cap_is_a_keyword_and_checked():
+    hand, obj = get_hand("barrett"), load_object("sphere")
+    for cap in (8, 64, 200):
+        geom = geometry.export_geometry(hand, obj, max_object_hull_vertices=cap)
+        (hull,) = geom["object"]["hulls"]
+        assert 8 <= len(hull) <= cap and ConvexHull(np.asarray(hull)).volume > 0
+    meta = {"hand": "barrett", "object": "sphere", "object_source": "builtin:sphere"}
+    got = geometry.geometry_for_metadata(meta, max_object_hull_vertices=64)
+    assert got == geometry.export_geometry(hand, obj, max_object_hull_vertices=64)
+    for bad in (7, 0, 64.0, True):
+        with pytest.raises(geometry.GeometryError, match="max_object_hull_vertices"):
+            geometry.export_geometry(hand, obj, max_object_hull_vertices=bad)
 
 
 @pytest.mark.slow

@@ -31,6 +31,7 @@ __all__ = [
     "CONVEX_VOLUME_RTOL",
     "CYLINDER_SIDES",
     "MAX_MESH_HULL_VERTICES",
+    "MAX_OBJECT_HULL_VERTICES",
     "GeometryError",
     "export_geometry",
     "geometry_for_metadata",
@@ -42,6 +43,13 @@ CYLINDER_SIDES = 32
 
 #: A link mesh's convex hull with more vertices than this is thinned (see ``_thin_hull``).
 MAX_MESH_HULL_VERTICES = 64
+
+#: Default cap on the vertices of each object hull (convex hull or decomposition part); a
+#: larger one is thinned by ``_thin_hull``. The planner's GJK support function scans every
+#: vertex, so its cost grows with this. At 160, the original vertices of every built-in
+#: object but the sphere, of the GraspIt! originals and of the iCub superquadric presets are
+#: at most 0.46 mm outside the thinned hulls (the sphere: 1.19 mm; docs/geometry-format.md).
+MAX_OBJECT_HULL_VERTICES = 160
 
 #: An object whose convex hull's volume is within this relative tolerance of the mesh's
 #: volume counts as convex and is exported as that single hull.
@@ -146,7 +154,10 @@ def _thin_hull(points: np.ndarray, keep: np.ndarray, max_vertices: int) -> np.nd
     quickhull, stopped early), which greedily shrinks the largest gap. The thinned hull lies
     *inside* the original one (its vertices are a subset): it trades containment for a
     bounded vertex count on the real-time path. On the iCub links the original vertices end
-    up at most 0.45 mm outside it (tests/test_geometry_export.py measures it).
+    up at most 0.45 mm outside it (tests/test_geometry_export.py measures it); for object
+    hulls see :data:`MAX_OBJECT_HULL_VERTICES`. Alternatives measured on the object hulls
+    (swaps, seeding along spread directions, decimation, drop-and-re-add passes) were worse
+    or gained little for their cost (docs/geometry-format.md).
     """
     from scipy.spatial import ConvexHull, QhullError
 
@@ -160,6 +171,8 @@ def _thin_hull(points: np.ndarray, keep: np.ndarray, max_vertices: int) -> np.nd
     for axis in range(3):
         chosen += [int(np.argmin(points[:, axis])), int(np.argmax(points[:, axis]))]
     chosen = list(dict.fromkeys(chosen))
+    # Vertices inside the subset's hull stay inside as it grows: only the others are scanned.
+    cand = np.arange(len(points))
     while len(chosen) < max_vertices:
         try:
             eq = ConvexHull(points[chosen]).equations
@@ -167,11 +180,12 @@ def _thin_hull(points: np.ndarray, keep: np.ndarray, max_vertices: int) -> np.nd
             d = np.min(np.linalg.norm(points[:, None] - points[chosen][None], axis=2), axis=1)
             chosen.append(int(np.argmax(d)))
             continue
-        outside = np.max(points @ eq[:, :3].T + eq[:, 3], axis=1)
-        i = int(np.argmax(outside))
-        if outside[i] <= 0.0:
+        outside = np.max(points[cand] @ eq[:, :3].T + eq[:, 3], axis=1)
+        out = outside > 0.0
+        if not out.any():
             break  # the subset's hull already holds every vertex
-        chosen.append(i)
+        cand, outside = cand[out], outside[out]
+        chosen.append(int(cand[np.argmax(outside)]))
     return np.asarray(trimesh.convex.convex_hull(points[sorted(chosen)]).vertices)
 
 
@@ -350,20 +364,35 @@ def _joint_entries(hand: Hand, tree: KinematicTree, link_index: dict, joints: li
 # ---------------------------------------------------------------- object
 
 
-def _object_hulls(obj: GraspObject, decomposition_cache) -> list[list]:
-    """The object's hulls: its convex hull when it is convex, else CoACD's parts."""
+def _object_hulls(obj: GraspObject, decomposition_cache, max_vertices: int) -> list[list]:
+    """The object's hulls: its convex hull when it is convex, else CoACD's parts.
+
+    Each hull with more than ``max_vertices`` vertices is thinned to at most that many
+    (:func:`_thin_hull`, nothing kept); smaller ones are written as they are.
+    """
     hull = obj.mesh.convex_hull
     vol = float(obj.mesh.volume)
     if abs(float(hull.volume) - vol) <= CONVEX_VOLUME_RTOL * abs(vol):
-        return [_floats(hull.vertices)]
-    parts = convex_decomposition(obj, cache_dir=decomposition_cache)
-    return [_floats(p.vertices) for p in parts]
+        hulls = [np.asarray(hull.vertices, dtype=float)]
+    else:
+        parts = convex_decomposition(obj, cache_dir=decomposition_cache)
+        hulls = [np.asarray(p.vertices, dtype=float) for p in parts]
+    no_keep = np.empty((0, 3))
+    return [
+        _floats(_thin_hull(h, no_keep, max_vertices) if len(h) > max_vertices else h) for h in hulls
+    ]
 
 
 # ---------------------------------------------------------------- public API
 
 
-def export_geometry(hand: Hand, obj: GraspObject, *, decomposition_cache=None) -> dict:
+def export_geometry(
+    hand: Hand,
+    obj: GraspObject,
+    *,
+    decomposition_cache=None,
+    max_object_hull_vertices: int = MAX_OBJECT_HULL_VERTICES,
+) -> dict:
     """The ``geometry`` section of a model file for ``hand`` grasping ``obj``.
 
     Parameters
@@ -375,6 +404,10 @@ def export_geometry(hand: Hand, obj: GraspObject, *, decomposition_cache=None) -
         Mesh in the object frame (the frame the model is expressed in).
     decomposition_cache : path, optional
         Cache folder of :func:`graspgmm.objects.convex_decomposition` (for concave objects).
+    max_object_hull_vertices : int
+        Cap on the vertices of each object hull, at least 8 (the thinning starts from the 6
+        extreme vertices along x, y, z); a larger hull is thinned to a subset of its
+        vertices (see :data:`MAX_OBJECT_HULL_VERTICES`).
 
     Returns
     -------
@@ -386,14 +419,18 @@ def export_geometry(hand: Hand, obj: GraspObject, *, decomposition_cache=None) -
         values: ``{"output": i}`` for ``hand.output_joints[i]``; ``{"follow": ...}`` for a
         coupled follower or a URDF ``<mimic>``; ``{"constant": v}`` otherwise, with ``v`` the
         value of :meth:`Hand.pregrasp_joints` (fixed joints 0), so that the joint vector the
-        file describes is ``hand.pregrasp_joints(outputs)``.
+        file describes is ``hand.pregrasp_joints(outputs)``. Object hulls: the convex hull
+        or CoACD's parts, each thinned to at most ``max_object_hull_vertices`` vertices.
 
     Raises
     ------
     GeometryError
         A URDF construct the format cannot express (a follower of a follower, an unsupported
-        collision shape, a fingertip link without collision shape).
+        collision shape, a fingertip link without collision shape), or a vertex cap below 8.
     """
+    cap = max_object_hull_vertices
+    if isinstance(cap, bool) or not isinstance(cap, (int, np.integer)) or cap < 8:
+        raise GeometryError(f"max_object_hull_vertices must be an integer >= 8, not {cap!r}")
     try:
         tree = KinematicTree.from_urdf(hand.urdf_path)
     except ValueError as exc:
@@ -441,7 +478,10 @@ def export_geometry(hand: Hand, obj: GraspObject, *, decomposition_cache=None) -
             "joints": _joint_entries(hand, tree, link_index, joints),
             "fingertips": fingertips,
         },
-        "object": {"name": obj.name, "hulls": _object_hulls(obj, decomposition_cache)},
+        "object": {
+            "name": obj.name,
+            "hulls": _object_hulls(obj, decomposition_cache, int(cap)),
+        },
     }
 
 
@@ -483,7 +523,12 @@ def hand_and_object(metadata: Mapping[str, Any]) -> tuple[Hand, GraspObject]:
     return hand, obj
 
 
-def geometry_for_metadata(metadata: Mapping[str, Any], *, decomposition_cache=None) -> dict:
+def geometry_for_metadata(
+    metadata: Mapping[str, Any],
+    *,
+    decomposition_cache=None,
+    max_object_hull_vertices: int = MAX_OBJECT_HULL_VERTICES,
+) -> dict:
     """:func:`export_geometry` for the hand and object a dataset's metadata names.
 
     Parameters
@@ -492,6 +537,8 @@ def geometry_for_metadata(metadata: Mapping[str, Any], *, decomposition_cache=No
         A dataset's metadata (see :func:`hand_and_object`).
     decomposition_cache : path, optional
         CoACD cache folder (see :func:`graspgmm.objects.convex_decomposition`).
+    max_object_hull_vertices : int
+        Cap on the vertices of each object hull (see :func:`export_geometry`).
 
     Returns
     -------
@@ -504,4 +551,9 @@ def geometry_for_metadata(metadata: Mapping[str, Any], *, decomposition_cache=No
         Metadata that names no known hand or no readable object, or an unexportable hand.
     """
     hand, obj = hand_and_object(metadata)
-    return export_geometry(hand, obj, decomposition_cache=decomposition_cache)
+    return export_geometry(
+        hand,
+        obj,
+        decomposition_cache=decomposition_cache,
+        max_object_hull_vertices=max_object_hull_vertices,
+    )
