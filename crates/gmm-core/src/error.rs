@@ -43,6 +43,10 @@ pub enum ModelError {
     /// The query and output dimension lists are out of range, overlap, or do not fit the encoding.
     #[error("`{field}` is invalid: {reason}")]
     Dims { field: String, reason: String },
+    /// The geometry section (hand chain, hulls, object) is inconsistent
+    /// (`docs/geometry-format.md`, "Validation").
+    #[error("`{field}` is invalid: {reason}")]
+    Geometry { field: String, reason: String },
     /// A per-dimension normalization scale is zero or negative.
     #[error("`normalization.scale[{index}]` must be positive, found {value}")]
     Scale { index: usize, value: f64 },
@@ -75,6 +79,10 @@ pub enum QueryError {
     /// `plan` needs a model whose query is a hand pose; this one is a plain-vector model.
     #[error("this model has no orientation encoding (a plain-vector model): use plan_query")]
     NoOrientationEncoding,
+    /// A geometry query on a planner that does not check geometry (the model has none, or the
+    /// config turned the check off).
+    #[error("this planner has no geometry: the model carries none or check_geometry is off")]
+    NoGeometry,
     /// The projection threshold sigma must be positive and finite.
     #[error("sigma must be positive and finite, found {0}")]
     Sigma(f64),

@@ -29,15 +29,21 @@
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+pub mod collision;
 pub mod encoding;
 pub mod error;
 mod fastmath;
+pub mod geometry;
 mod linalg;
 pub mod model;
 pub mod planner;
 pub mod synthetic;
 
+pub use collision::{CheckWorkspace, HandObjectGeometry};
 pub use encoding::{pose_from_slice, pose_to_array, OrientationEncoding, QUATERNION_NORM_TOLERANCE};
 pub use error::{ModelError, QueryError};
+pub use geometry::GeometrySpec;
 pub use model::{GmmModel, Metadata, Normalization, SCHEMA_VERSION};
-pub use planner::{Grasp, Planner, PlannerConfig, QueryPlan, Workspace};
+pub use planner::{
+    CheckOutcome, Grasp, Planner, PlannerConfig, QueryPlan, Workspace, MAX_ATTEMPTS, MAX_BACKOFF_STEPS,
+};

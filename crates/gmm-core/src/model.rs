@@ -8,6 +8,7 @@ use serde_json::{Map, Value};
 
 use crate::encoding::OrientationEncoding;
 use crate::error::ModelError;
+use crate::geometry::GeometrySpec;
 use crate::linalg;
 
 /// The schema version this build writes and reads.
@@ -57,6 +58,9 @@ struct ModelFile {
     normalization: Normalization,
     #[serde(default)]
     metadata: Metadata,
+    /// Hand chain and hulls, object hulls (`docs/geometry-format.md`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    geometry: Option<GeometrySpec>,
 }
 
 /// A validated Gaussian mixture model of grasps, in normalized space.
@@ -82,6 +86,7 @@ pub struct GmmModel {
     orientation_encoding: Option<OrientationEncoding>,
     normalization: Normalization,
     metadata: Metadata,
+    geometry: Option<GeometrySpec>,
 }
 
 fn shape_err(field: &str, expected: impl ToString, found: impl ToString) -> ModelError {
@@ -194,7 +199,27 @@ impl GmmModel {
             orientation_encoding,
             normalization,
             metadata,
+            geometry: None,
         })
+    }
+
+    /// Attaches (or with `None` removes) the hand and object geometry, validated against this
+    /// model: `ModelError::Geometry` names the offending field (`docs/geometry-format.md`).
+    pub fn with_geometry(mut self, geometry: Option<GeometrySpec>) -> Result<Self, ModelError> {
+        self.geometry = match geometry {
+            Some(mut g) => {
+                g.validate(self.output_dims.len(), self.metadata.hand.as_deref())?;
+                Some(g)
+            }
+            None => None,
+        };
+        Ok(self)
+    }
+
+    /// The hand and object geometry, when the model carries it.
+    #[inline]
+    pub fn geometry(&self) -> Option<&GeometrySpec> {
+        self.geometry.as_ref()
     }
 
     /// Parses and validates a model from JSON text.
@@ -259,7 +284,8 @@ impl GmmModel {
             file.orientation_encoding,
             file.normalization,
             file.metadata,
-        )
+        )?
+        .with_geometry(file.geometry)
     }
 
     /// Serializes to pretty JSON. Floats are written in shortest round-trip form, so
@@ -278,6 +304,7 @@ impl GmmModel {
             orientation_encoding: self.orientation_encoding,
             normalization: self.normalization.clone(),
             metadata: self.metadata.clone(),
+            geometry: self.geometry.clone(),
         };
         // Serializing plain vectors, strings and finite floats cannot fail.
         serde_json::to_string_pretty(&file).unwrap_or_default()

@@ -15,8 +15,10 @@
 // Lane loops index several arrays in lockstep; `for l in 0..LANES` says that more plainly than zips.
 #![allow(clippy::needless_range_loop)]
 
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use parry3d_f64::math::{Pose, Rotation, Vector};
 
+use crate::collision::{CheckWorkspace, HandObjectGeometry};
 use crate::encoding::{pose_from_slice, pose_to_array, OrientationEncoding};
 use crate::error::{ModelError, QueryError};
 use crate::fastmath;
@@ -49,6 +51,11 @@ impl Simd {
     }
 }
 
+/// Most tries the geometry check may take per query ([`PlannerConfig::max_attempts`]).
+pub const MAX_ATTEMPTS: usize = 16;
+/// Most back-off repairs per try ([`PlannerConfig::backoff_steps`]).
+pub const MAX_BACKOFF_STEPS: usize = 8;
+
 /// Planner settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlannerConfig {
@@ -56,12 +63,100 @@ pub struct PlannerConfig {
     /// most `sigma`; otherwise it is projected onto the `sigma`-boundary of the nearest component.
     /// The paper uses 1.
     pub sigma: f64,
+    /// Check every planned grasp against the model's hand and object geometry and fall back when
+    /// it collides. No effect for a model without geometry. Default `true`.
+    pub check_geometry: bool,
+    /// Tries per query, `1..=MAX_ATTEMPTS`: the paper's plan, then projections onto the
+    /// next-nearest components in Mahalanobis order. Default 4.
+    pub max_attempts: usize,
+    /// Penetration (m) up to which a placement still counts as collision-free. Default 1 mm, the
+    /// evaluator's threshold.
+    pub max_penetration: f64,
+    /// Clearances are measured exactly up to this distance (m) and reported as this value beyond
+    /// it; a larger horizon costs more distance queries. Default 1 cm.
+    pub clearance_horizon: f64,
+    /// Back-off repairs per try, `0..=MAX_BACKOFF_STEPS`: a colliding palm is moved back along
+    /// its approach axis (palm −z) by the penetration depth plus `backoff_margin` and checked
+    /// again. Default 0.
+    pub backoff_steps: usize,
+    /// Extra distance (m) of each back-off step. Default 2 mm.
+    pub backoff_margin: f64,
 }
 
 impl Default for PlannerConfig {
     fn default() -> Self {
-        Self { sigma: 1.0 }
+        Self {
+            sigma: 1.0,
+            check_geometry: true,
+            max_attempts: 4,
+            max_penetration: 1e-3,
+            clearance_horizon: 1e-2,
+            backoff_steps: 0,
+            backoff_margin: 2e-3,
+        }
     }
+}
+
+impl PlannerConfig {
+    fn validate(&self) -> Result<(), ModelError> {
+        let bad = |field: &str, reason: String| {
+            Err(ModelError::Dims {
+                field: field.into(),
+                reason,
+            })
+        };
+        if !(self.sigma.is_finite() && self.sigma > 0.0) {
+            return bad(
+                "sigma",
+                format!("must be positive and finite, found {}", self.sigma),
+            );
+        }
+        if !(1..=MAX_ATTEMPTS).contains(&self.max_attempts) {
+            return bad(
+                "max_attempts",
+                format!("must be in 1..={MAX_ATTEMPTS}, found {}", self.max_attempts),
+            );
+        }
+        if self.backoff_steps > MAX_BACKOFF_STEPS {
+            return bad(
+                "backoff_steps",
+                format!(
+                    "must be at most {MAX_BACKOFF_STEPS}, found {}",
+                    self.backoff_steps
+                ),
+            );
+        }
+        for (name, v) in [
+            ("max_penetration", self.max_penetration),
+            ("clearance_horizon", self.clearance_horizon),
+            ("backoff_margin", self.backoff_margin),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(name, format!("must be finite and non-negative, found {v}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the geometry check found for a planned grasp.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckOutcome {
+    /// The returned placement penetrates the object by at most `max_penetration`.
+    pub collision_free: bool,
+    /// Smallest signed distance (m) between the hand's link hulls and the object at the returned
+    /// placement: negative is the penetration depth, capped above at `clearance_horizon`.
+    pub clearance: f64,
+    /// Which try produced the grasp, from 1 (the paper's plan): the first collision-free try, or
+    /// the least-penetrating one when none is free.
+    pub attempt: usize,
+    /// Placements checked in all (tries times back-off steps taken), at most
+    /// `max_attempts · (backoff_steps + 1)`.
+    pub checks: usize,
+    /// Component the returned grasp was projected onto (the nearest for try 1).
+    pub component: usize,
+    /// Distance (m) the palm was backed off along its approach axis.
+    pub backoff: f64,
 }
 
 /// What a query plan reports besides the joints (which stay in the [`Workspace`]).
@@ -85,6 +180,10 @@ pub struct Grasp {
     pub hand_pose: [f64; 7],
     /// Projection and membership details.
     pub plan: QueryPlan,
+    /// The geometry check's result; `None` when the planner does not check (no geometry in the
+    /// model, or [`PlannerConfig::check_geometry`] off). Fingertip distances are in
+    /// [`Workspace::fingertip_distances`].
+    pub check: Option<CheckOutcome>,
 }
 
 /// Scratch memory for one thread's queries. Create it once with [`Workspace::new`] and pass it to
@@ -112,6 +211,18 @@ pub struct Workspace {
     joints_cov: Vec<f64>,
     /// Lower triangle of the covariance before denormalization, `tri(dout)`.
     cov_tri: Vec<f64>,
+    /// The normalized query before projection, `dq` (fallback tries start from it).
+    q0: Vec<f64>,
+    /// The nearest components in Mahalanobis order and their squared distances (first
+    /// `max_attempts` entries are used).
+    order: [usize; MAX_ATTEMPTS],
+    order_d2: [f64; MAX_ATTEMPTS],
+    /// The least-penetrating try so far: joints, covariance and query.
+    best_joints: Vec<f64>,
+    best_cov: Vec<f64>,
+    best_q_star: Vec<f64>,
+    /// Geometry scratch, present when the planner checks.
+    check: Option<CheckWorkspace>,
 }
 
 impl Workspace {
@@ -131,7 +242,28 @@ impl Workspace {
             joints: vec![0.0; dout],
             joints_cov: vec![0.0; dout * dout],
             cov_tri: vec![0.0; tri(dout)],
+            q0: vec![0.0; dq],
+            order: [0; MAX_ATTEMPTS],
+            order_d2: [f64::INFINITY; MAX_ATTEMPTS],
+            best_joints: vec![0.0; dout],
+            best_cov: vec![0.0; dout * dout],
+            best_q_star: vec![0.0; dq],
+            check: planner.geometry.as_ref().map(CheckWorkspace::new),
         }
+    }
+
+    /// Signed distances (m) from each fingertip to the object for the last checked plan
+    /// (positive outside), in the order of the geometry's fingertips; empty without a check.
+    #[inline]
+    pub fn fingertip_distances(&self) -> &[f64] {
+        self.check.as_ref().map_or(&[], |c| c.fingertip_distances())
+    }
+
+    /// Geometry scratch of the last check (link poses in the object frame), when the planner
+    /// checks.
+    #[inline]
+    pub fn check_workspace(&self) -> Option<&CheckWorkspace> {
+        self.check.as_ref()
     }
 
     /// Predicted finger joints of the last successful plan, physical units (GMR mean, eq. 14).
@@ -200,6 +332,30 @@ pub struct Planner {
     o_scale: Vec<f64>,
     /// Which instruction set the query path runs with, detected once at construction.
     simd: Simd,
+    /// Compiled hand and object geometry, when the model has it and the config checks.
+    geometry: Option<HandObjectGeometry>,
+    /// Nearest components to record per query: `max_attempts` capped at `K` when checking, else 0.
+    n_order: usize,
+}
+
+/// nalgebra isometry to parry pose.
+#[inline]
+fn to_parry(p: &Isometry3<f64>) -> Pose {
+    let (t, q) = (p.translation.vector, p.rotation.quaternion());
+    Pose::from_parts(
+        Vector::new(t.x, t.y, t.z),
+        Rotation::from_xyzw(q.i, q.j, q.k, q.w),
+    )
+}
+
+/// parry pose to nalgebra isometry.
+#[inline]
+fn from_parry(p: &Pose) -> Isometry3<f64> {
+    let (t, q) = (p.translation, p.rotation);
+    Isometry3::from_parts(
+        Translation3::new(t.x, t.y, t.z),
+        UnitQuaternion::new_unchecked(Quaternion::new(q.w, q.x, q.y, q.z)),
+    )
 }
 
 /// One entry of a block of [`LANES`] components.
@@ -221,14 +377,14 @@ impl Planner {
     }
 
     /// Precomputes a planner. Errors with [`ModelError::Covariance`] when a query block is not
-    /// positive definite, and with [`ModelError::Dims`] on a non-positive or non-finite `sigma`.
+    /// positive definite, with [`ModelError::Dims`] on a config value out of range, and with
+    /// [`ModelError::Geometry`] when the model's geometry cannot be compiled.
     pub fn with_config(model: GmmModel, config: PlannerConfig) -> Result<Self, ModelError> {
-        if !(config.sigma.is_finite() && config.sigma > 0.0) {
-            return Err(ModelError::Dims {
-                field: "sigma".into(),
-                reason: format!("must be positive and finite, found {}", config.sigma),
-            });
-        }
+        config.validate()?;
+        let geometry = match model.geometry() {
+            Some(spec) if config.check_geometry => Some(HandObjectGeometry::new(spec)?),
+            _ => None,
+        };
         let (k, d) = (model.n_components(), model.n_dims());
         let kp = k.div_ceil(LANES) * LANES;
         let qd = model.query_dims().to_vec();
@@ -314,6 +470,12 @@ impl Planner {
             o_shift,
             o_scale,
             simd: Simd::detect(),
+            n_order: if geometry.is_some() {
+                config.max_attempts.min(k)
+            } else {
+                0
+            },
+            geometry,
         })
     }
 
@@ -387,17 +549,163 @@ impl Planner {
         encoding.encode(&relative.rotation, &mut query[3..])?;
         let plan = self.plan_checked(&query[..self.dq], ws);
         let planned = if plan.projected {
-            let qs = &ws.q_star;
-            let rotation = encoding.decode(&qs[3..])?;
-            let rel = Isometry3::from_parts(Translation3::from(Vector3::new(qs[0], qs[1], qs[2])), rotation);
-            object * rel
+            self.decode_query_star(encoding, ws)?
         } else {
-            *hand
+            relative
         };
+        let Some(geometry) = self.geometry.as_ref() else {
+            return Ok(Grasp {
+                hand_pose: pose_to_array(&(object * planned)),
+                plan,
+                check: None,
+            });
+        };
+        let (placed, outcome) = self.check_and_fall_back(geometry, encoding, planned, &plan, ws)?;
         Ok(Grasp {
-            hand_pose: pose_to_array(&planned),
+            hand_pose: pose_to_array(&(object * placed)),
             plan,
+            check: Some(outcome),
         })
+    }
+
+    /// The palm pose (object frame) of the query in `ws.q_star`.
+    #[inline]
+    fn decode_query_star(
+        &self,
+        encoding: OrientationEncoding,
+        ws: &Workspace,
+    ) -> Result<Isometry3<f64>, QueryError> {
+        let qs = &ws.q_star;
+        let rotation = encoding.decode(&qs[3..])?;
+        Ok(Isometry3::from_parts(
+            Translation3::from(Vector3::new(qs[0], qs[1], qs[2])),
+            rotation,
+        ))
+    }
+
+    /// The bounded fallback (issue 7): check the paper's plan; while the placement collides, try
+    /// the next-nearest components (projected onto, then regressed), each optionally backed off
+    /// along the approach axis. At most `max_attempts · (backoff_steps + 1)` checks; returns the
+    /// first collision-free placement, else the least-penetrating one, with its joints in `ws`.
+    fn check_and_fall_back(
+        &self,
+        geometry: &HandObjectGeometry,
+        encoding: OrientationEncoding,
+        first: Isometry3<f64>,
+        plan: &QueryPlan,
+        ws: &mut Workspace,
+    ) -> Result<(Isometry3<f64>, CheckOutcome), QueryError> {
+        let cfg = &self.config;
+        let mut best = CheckOutcome {
+            collision_free: false,
+            clearance: f64::NEG_INFINITY,
+            attempt: 1,
+            checks: 0,
+            component: plan.nearest_component,
+            backoff: 0.0,
+        };
+        let mut best_pose = Pose::IDENTITY;
+        let mut checks = 0;
+        for attempt in 0..self.n_order.max(1) {
+            let (start, component) = if attempt == 0 {
+                (first, plan.nearest_component)
+            } else {
+                let (c, d2) = (ws.order[attempt], ws.order_d2[attempt]);
+                self.plan_component(c, d2, ws);
+                (self.decode_query_star(encoding, ws)?, c)
+            };
+            let mut pose = to_parry(&start);
+            let mut backoff = 0.0;
+            for step in 0..=cfg.backoff_steps {
+                let Some(cws) = ws.check.as_mut() else {
+                    return Err(QueryError::WorkspaceMismatch {
+                        ws_k: ws.k,
+                        ws_q: ws.dq,
+                        ws_o: ws.dout,
+                    });
+                };
+                checks += 1;
+                let clearance = geometry.clearance(&pose, &ws.joints, cfg.clearance_horizon, cws);
+                if clearance >= -cfg.max_penetration {
+                    geometry.fingertip_distances_at_links(cws);
+                    let outcome = CheckOutcome {
+                        collision_free: true,
+                        clearance,
+                        attempt: attempt + 1,
+                        checks,
+                        component,
+                        backoff,
+                    };
+                    return Ok((from_parry(&pose), outcome));
+                }
+                if clearance > best.clearance {
+                    best = CheckOutcome {
+                        collision_free: false,
+                        clearance,
+                        attempt: attempt + 1,
+                        checks,
+                        component,
+                        backoff,
+                    };
+                    best_pose = pose;
+                    ws.best_joints.copy_from_slice(&ws.joints);
+                    ws.best_cov.copy_from_slice(&ws.joints_cov);
+                    ws.best_q_star.copy_from_slice(&ws.q_star);
+                }
+                if step < cfg.backoff_steps {
+                    let back = -clearance + cfg.backoff_margin;
+                    pose *= Pose::from_translation(Vector::new(0.0, 0.0, -back));
+                    backoff += back;
+                }
+            }
+        }
+        // Nothing was free: restore the least-penetrating try.
+        ws.joints.copy_from_slice(&ws.best_joints);
+        ws.joints_cov.copy_from_slice(&ws.best_cov);
+        ws.q_star.copy_from_slice(&ws.best_q_star);
+        if let Some(cws) = ws.check.as_mut() {
+            geometry.link_poses(&best_pose, &ws.joints, cws);
+            geometry.fingertip_distances_at_links(cws);
+        }
+        best.checks = checks;
+        Ok((from_parry(&best_pose), best))
+    }
+
+    /// The compiled geometry, when this planner checks grasps.
+    #[inline]
+    pub fn geometry(&self) -> Option<&HandObjectGeometry> {
+        self.geometry.as_ref()
+    }
+
+    /// Checks a given placement: the palm at `palm_pose` `(x, y, z, qx, qy, qz, qw)` in the
+    /// object frame with the model outputs `outputs`. Returns the clearance (see
+    /// [`CheckOutcome::clearance`]); link poses and fingertip distances are in `ws`.
+    ///
+    /// Errors: [`QueryError::NoGeometry`] when the planner does not check, [`QueryError`] for a
+    /// malformed pose or outputs of the wrong length or not finite.
+    pub fn check_placement(
+        &self,
+        palm_pose: &[f64],
+        outputs: &[f64],
+        ws: &mut Workspace,
+    ) -> Result<f64, QueryError> {
+        let geometry = self.geometry.as_ref().ok_or(QueryError::NoGeometry)?;
+        self.check_workspace(ws)?;
+        let palm = pose_from_slice("palm_pose", palm_pose)?;
+        if outputs.len() != self.dout {
+            return Err(QueryError::Length {
+                field: "outputs",
+                expected: self.dout,
+                found: outputs.len(),
+            });
+        }
+        if !outputs.iter().all(|x| x.is_finite()) {
+            return Err(QueryError::NonFinite { field: "outputs" });
+        }
+        let cws = ws.check.as_mut().ok_or(QueryError::NoGeometry)?;
+        let clearance = geometry.clearance(&to_parry(&palm), outputs, self.config.clearance_horizon, cws);
+        geometry.fingertip_distances_at_links(cws);
+        Ok(clearance)
     }
 
     /// Plans from a query already in the model's query dimensions (object frame, encoded
@@ -439,7 +747,12 @@ impl Planner {
 
     #[inline]
     fn check_workspace(&self, ws: &Workspace) -> Result<(), QueryError> {
-        if ws.k != self.k || ws.dq != self.dq || ws.dout != self.dout {
+        let geometry_fits = match (&self.geometry, &ws.check) {
+            (Some(g), Some(c)) => c.fits(g),
+            (None, _) => true,
+            (Some(_), None) => false,
+        };
+        if ws.k != self.k || ws.dq != self.dq || ws.dout != self.dout || !geometry_fits {
             return Err(QueryError::WorkspaceMismatch {
                 ws_k: ws.k,
                 ws_q: ws.dq,
@@ -557,10 +870,13 @@ impl Planner {
             beta,
             beta2,
             q,
+            q0,
             q_star,
             joints,
             joints_cov,
             cov_tri,
+            order,
+            order_d2,
             ..
         } = ws;
         let dq = self.dq;
@@ -574,6 +890,9 @@ impl Planner {
                 best = v;
                 nearest = c;
             }
+        }
+        if self.n_order > 0 {
+            self.record_order(d2, q, q0, order, order_d2);
         }
         exp_neg_half::<FMA>(beta, d2);
         let membership = block_sum::<FMA>(beta);
@@ -603,6 +922,30 @@ impl Planner {
             }
         }
 
+        self.gmr_at::<FMA>(d2, acc, beta, beta2, q, joints, joints_cov, cov_tri);
+        QueryPlan {
+            projected,
+            nearest_component: nearest,
+            mahalanobis: distance,
+            membership,
+        }
+    }
+
+    /// GMR at the normalized query `q`, with `beta` holding `exp(−½ d_k²)` at `q` and `d2` the
+    /// squared distances.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn gmr_at<const FMA: bool>(
+        &self,
+        d2: &[Block],
+        acc: &mut [Block],
+        beta: &mut [Block],
+        beta2: &mut [Block],
+        q: &[f64],
+        joints: &mut [f64],
+        joints_cov: &mut [f64],
+        cov_tri: &mut [f64],
+    ) {
         // GMR weights (eq. 16): β_k ∝ p_k N(q*; μ_q,k, Σ_qq,k) = weight_k · exp(−½ d_k²) up to a
         // common factor; `beta` holds exp(−½ d_k²) at q*.
         let mut total = weigh::<FMA>(beta, &self.weight);
@@ -626,11 +969,91 @@ impl Planner {
         normalize::<FMA>(beta, beta2, 1.0 / total);
 
         self.regress_fast::<FMA>(q, beta, beta2, joints, joints_cov, cov_tri);
-        QueryPlan {
-            projected,
-            nearest_component: nearest,
-            mahalanobis: distance,
-            membership,
+    }
+
+    /// Fallback try: the query (kept normalized in `ws.q0`) projected onto the `sigma`-boundary
+    /// of component `c` (squared distance `d2c`), or onto its mean when it is already inside,
+    /// then regressed. Writes `ws.q_star`, `ws.joints` and `ws.joints_cov`.
+    #[inline]
+    fn plan_component(&self, c: usize, d2c: f64, ws: &mut Workspace) {
+        #[cfg(target_arch = "x86_64")]
+        if self.simd == Simd::Avx2Fma {
+            // SAFETY: `Simd::detect` found AVX2 and FMA on this CPU.
+            return unsafe { self.plan_component_avx2_fma(c, d2c, ws) };
+        }
+        self.plan_component_kernel::<false>(c, d2c, ws)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn plan_component_avx2_fma(&self, c: usize, d2c: f64, ws: &mut Workspace) {
+        self.plan_component_kernel::<true>(c, d2c, ws)
+    }
+
+    #[inline(always)]
+    fn plan_component_kernel<const FMA: bool>(&self, c: usize, d2c: f64, ws: &mut Workspace) {
+        let Workspace {
+            d2,
+            acc,
+            beta,
+            beta2,
+            q,
+            q0,
+            q_star,
+            joints,
+            joints_cov,
+            cov_tri,
+            ..
+        } = ws;
+        let dq = self.dq;
+        let mu = &self.mean_q[c * dq..(c + 1) * dq];
+        let distance = d2c.sqrt();
+        // Inside the sigma-ball already (only possible when try 1 kept the query): the mean.
+        let ratio = if distance > self.config.sigma {
+            self.config.sigma / distance
+        } else {
+            0.0
+        };
+        for ((qi, &x), &m) in q.iter_mut().zip(q0.iter()).zip(mu) {
+            *qi = m + ratio * (x - m);
+        }
+        self.mahalanobis_sq_fast::<FMA>(q, d2);
+        exp_neg_half::<FMA>(beta, d2);
+        for ((s, &x), (&m, &sc)) in q_star
+            .iter_mut()
+            .zip(q.iter())
+            .zip(self.q_shift.iter().zip(&self.q_scale))
+        {
+            *s = x * sc + m;
+        }
+        self.gmr_at::<FMA>(d2, acc, beta, beta2, q, joints, joints_cov, cov_tri);
+    }
+
+    /// Records the `n_order` nearest components (insertion into a sorted array of at most
+    /// [`MAX_ATTEMPTS`]) and keeps the normalized query for fallback tries.
+    #[inline(always)]
+    fn record_order(
+        &self,
+        d2: &[Block],
+        q: &[f64],
+        q0: &mut [f64],
+        order: &mut [usize; MAX_ATTEMPTS],
+        order_d2: &mut [f64; MAX_ATTEMPTS],
+    ) {
+        let m = self.n_order;
+        q0.copy_from_slice(q);
+        order_d2[..m].fill(f64::INFINITY);
+        for (c, &v) in d2.as_flattened()[..self.k].iter().enumerate() {
+            if v < order_d2[m - 1] {
+                let mut i = m - 1;
+                while i > 0 && order_d2[i - 1] > v {
+                    order_d2[i] = order_d2[i - 1];
+                    order[i] = order[i - 1];
+                    i -= 1;
+                }
+                order_d2[i] = v;
+                order[i] = c;
+            }
         }
     }
 
@@ -926,7 +1349,14 @@ mod tests {
             .unwrap();
         assert!(plan.projected);
         assert!(ws.joints().iter().all(|v| v.is_finite()));
-        assert!(Planner::with_config(random_plain_model(2, 2, 1, 1), PlannerConfig { sigma: 0.0 }).is_err());
+        assert!(Planner::with_config(
+            random_plain_model(2, 2, 1, 1),
+            PlannerConfig {
+                sigma: 0.0,
+                ..Default::default()
+            }
+        )
+        .is_err());
     }
 
     fn arb_pose() -> impl Strategy<Value = [f64; 7]> {
@@ -956,7 +1386,7 @@ mod tests {
         #[test]
         fn projection_lands_on_sigma_boundary(seed in 0u64..1000, sigma in 0.3..3.0f64, scale in 0.5..20.0f64) {
             let model = random_plain_model(5, 4, 2, seed);
-            let p = Planner::with_config(model, PlannerConfig { sigma }).unwrap();
+            let p = Planner::with_config(model, PlannerConfig { sigma, ..Default::default() }).unwrap();
             let mut ws = Workspace::new(&p);
             let mut rng = SplitMix64::new(seed ^ 0xABCD);
             let q: Vec<f64> = (0..4).map(|_| scale * rng.normal()).collect();

@@ -2,6 +2,9 @@
 //! timing or an invariant does not depend on what the model learned. Deterministic in the seed.
 
 use crate::encoding::OrientationEncoding;
+use crate::geometry::{
+    FingertipSpec, GeometrySpec, HandSpec, JointKind, JointSpec, JointValue, LinkSpec, ObjectSpec,
+};
 use crate::model::{GmmModel, Metadata, Normalization};
 
 /// SplitMix64: a tiny, well-mixed generator; enough for synthetic fixtures.
@@ -93,4 +96,115 @@ fn build(k: usize, dq: usize, dout: usize, encoding: Option<OrientationEncoding>
         },
     )
     .expect("synthetic models are valid by construction")
+}
+
+fn box_points(center: [f64; 3], half: [f64; 3]) -> Vec<[f64; 3]> {
+    let mut v = Vec::with_capacity(8);
+    for sx in [-1.0, 1.0] {
+        for sy in [-1.0, 1.0] {
+            for sz in [-1.0, 1.0] {
+                v.push([
+                    center[0] + sx * half[0],
+                    center[1] + sy * half[1],
+                    center[2] + sz * half[2],
+                ]);
+            }
+        }
+    }
+    v
+}
+
+/// A three-fingered toy hand (box links, Barrett-like proportions, hand name `"synthetic"`)
+/// and a 10 cm cube at the object origin, for a model with `dout ≥ 1` outputs: output 0 spreads
+/// fingers 1 and 2 (finger 2 follows, mirrored), further outputs flex the fingers.
+pub fn toy_geometry(dout: usize) -> GeometrySpec {
+    let identity = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+    let mut links = vec![LinkSpec {
+        name: "palm".into(),
+        hulls: vec![box_points([0.0, 0.0, -0.02], [0.04, 0.04, 0.02])],
+    }];
+    let mut joints = Vec::new();
+    let mut fingertips = Vec::new();
+    // sin(22.5°): the quaternion x of a 45° tilt about x, inwards for every finger.
+    let tilt = [
+        0.382_683_432_365_089_8,
+        0.382_683_432_365_089_8,
+        -0.382_683_432_365_089_8,
+    ];
+    for f in 0..3 {
+        let base = links.len();
+        let x = [-0.025, 0.025, 0.0][f];
+        let y = [-0.02, -0.02, 0.03][f];
+        links.push(LinkSpec {
+            name: format!("f{f}_proximal"),
+            hulls: vec![box_points([0.0, 0.0, 0.035], [0.01, 0.01, 0.035])],
+        });
+        links.push(LinkSpec {
+            name: format!("f{f}_distal"),
+            hulls: vec![box_points([0.0, 0.0, 0.025], [0.008, 0.008, 0.025])],
+        });
+        let spread = match f {
+            0 => JointValue::Output(0),
+            1 => JointValue::Follow {
+                joint: 0,
+                ratio: -1.0,
+                offset: 0.0,
+            },
+            _ => JointValue::Constant(0.0),
+        };
+        let flex = if dout > 1 {
+            JointValue::Output(1 + f % (dout - 1))
+        } else {
+            JointValue::Constant(0.2)
+        };
+        joints.push(JointSpec {
+            name: format!("f{f}_spread"),
+            kind: JointKind::Revolute,
+            parent: 0,
+            child: base,
+            origin: [x, y, 0.0, 0.0, 0.0, 0.0, 1.0],
+            axis: [0.0, 0.0, 1.0],
+            lower: -3.2,
+            upper: 3.2,
+            value: spread,
+        });
+        joints.push(JointSpec {
+            name: format!("f{f}_flex"),
+            kind: JointKind::Revolute,
+            parent: base,
+            child: base + 1,
+            // The distal link starts tilted inwards by 45°, like the Barrett's fixed offset.
+            origin: [
+                0.0,
+                0.0,
+                0.07,
+                tilt[f],
+                0.0,
+                0.0,
+                (1.0 - tilt[f] * tilt[f]).sqrt(),
+            ],
+            axis: [1.0, 0.0, 0.0],
+            lower: -3.2,
+            upper: 3.2,
+            value: flex,
+        });
+        fingertips.push(FingertipSpec {
+            name: format!("f{f}"),
+            link: base + 1,
+            point: [0.0, 0.0, 0.05],
+        });
+    }
+    GeometrySpec {
+        hand: HandSpec {
+            name: "synthetic".into(),
+            root_in_palm: identity,
+            links,
+            joints,
+            fingertips,
+        },
+        object: ObjectSpec {
+            name: "cube".into(),
+            hulls: vec![box_points([0.0; 3], [0.05; 3])],
+        },
+    }
 }

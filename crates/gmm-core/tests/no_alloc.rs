@@ -116,3 +116,50 @@ fn a_million_plans_allocate_nothing() {
         "heap allocations during {plans} plans"
     );
 }
+
+#[test]
+fn checked_plans_with_fallbacks_allocate_nothing() {
+    use gmm_core::synthetic::toy_geometry;
+    use gmm_core::{GmmModel, PlannerConfig};
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let mut checks = 0usize;
+    let mut fallbacks = 0usize;
+    for (dout, backoff) in [(1, 0), (3, 2)] {
+        let model: GmmModel = random_pose_model(40, OrientationEncoding::AxisAngle, dout, 7)
+            .with_geometry(Some(toy_geometry(dout)))
+            .unwrap();
+        let config = PlannerConfig {
+            max_attempts: 4,
+            backoff_steps: backoff,
+            ..Default::default()
+        };
+        let planner = Planner::with_config(model, config).unwrap();
+        let mut ws = Workspace::new(&planner);
+        let mut rng = SplitMix64::new(4);
+        let poses: Vec<[f64; 7]> = (0..2000)
+            .map(|_| {
+                let q = [rng.normal(), rng.normal(), rng.normal(), rng.normal()];
+                let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let p = [0.15 * rng.normal(), 0.15 * rng.normal(), 0.15 * rng.normal()];
+                [p[0], p[1], p[2], q[0] / n, q[1] / n, q[2] / n, q[3] / n]
+            })
+            .collect();
+        let object = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+        COUNTING.with(|c| c.set(true));
+        for _ in 0..25 {
+            for pose in &poses {
+                let g = planner.plan(pose, &object, &mut ws).unwrap();
+                let c = g.check.unwrap();
+                checks += c.checks;
+                fallbacks += (c.attempt > 1) as usize;
+            }
+        }
+        COUNTING.with(|c| c.set(false));
+    }
+    assert!(fallbacks > 1000, "fallbacks exercised: {fallbacks}");
+    assert_eq!(
+        ALLOCATIONS.load(Ordering::Relaxed) - before,
+        0,
+        "heap allocations during {checks} geometry checks"
+    );
+}

@@ -1,6 +1,6 @@
 //! `graspgmm.GmmModel`: the core's model, readable as numpy arrays.
 
-use gmm_core::{GmmModel, Metadata, Normalization, OrientationEncoding};
+use gmm_core::{GeometrySpec, GmmModel, Metadata, Normalization, OrientationEncoding};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -12,6 +12,16 @@ use crate::errors::{bad_model_argument, model_error};
 #[pyclass(name = "GmmModel", module = "graspgmm._core", frozen)]
 pub struct PyGmmModel {
     pub inner: GmmModel,
+}
+
+/// A geometry dict through JSON into the core's layout; errors name the field.
+fn geometry_from_dict(py: Python<'_>, g: &Bound<'_, PyDict>) -> PyResult<GeometrySpec> {
+    let text: String = py
+        .import("json")?
+        .call_method1("dumps", (g,))
+        .map_err(|e| bad_model_argument(format!("`geometry` is not JSON-serializable: {e}")))?
+        .extract()?;
+    GeometrySpec::from_json(&text).map_err(model_error)
 }
 
 pub fn encoding_from_name(name: Option<&str>) -> PyResult<Option<OrientationEncoding>> {
@@ -43,7 +53,7 @@ impl PyGmmModel {
     /// normalization x_normalized = (x - mean) / scale; orientation_encoding, "euler",
     /// "axis_angle", "rot6" or None for a plain-vector model; metadata, a JSON-compatible dict.
     #[new]
-    #[pyo3(signature = (priors, means, covariances, query_dims, output_dims, mean, scale, orientation_encoding=None, metadata=None))]
+    #[pyo3(signature = (priors, means, covariances, query_dims, output_dims, mean, scale, orientation_encoding=None, metadata=None, *, geometry=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -56,6 +66,7 @@ impl PyGmmModel {
         scale: &Bound<'_, PyAny>,
         orientation_encoding: Option<&str>,
         metadata: Option<&Bound<'_, PyDict>>,
+        geometry: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let (priors, ps) = to_f64(priors, "priors", bad_model_argument)?;
         let (means, ms) = to_f64(means, "means", bad_model_argument)?;
@@ -108,7 +119,31 @@ impl PyGmmModel {
             metadata,
         )
         .map_err(model_error)?;
+        let inner = match geometry {
+            None => inner,
+            Some(g) => inner
+                .with_geometry(Some(geometry_from_dict(py, g)?))
+                .map_err(model_error)?,
+        };
         Ok(Self { inner })
+    }
+
+    /// A copy of this model with the hand and object geometry attached (a dict in the layout of
+    /// docs/geometry-format.md), or removed with None. Raises ModelError naming a bad field.
+    #[pyo3(signature = (geometry))]
+    fn with_geometry(&self, py: Python<'_>, geometry: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let spec = geometry.map(|g| geometry_from_dict(py, g)).transpose()?;
+        let inner = self.inner.clone().with_geometry(spec).map_err(model_error)?;
+        Ok(Self { inner })
+    }
+
+    /// The hand and object geometry as a dict (a fresh copy), or None.
+    #[getter]
+    fn geometry<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        match self.inner.geometry() {
+            None => Ok(None),
+            Some(g) => Ok(Some(py.import("json")?.call_method1("loads", (g.to_json(),))?)),
+        }
     }
 
     /// Reads and validates a model file (JSON, see docs/model-format.md).

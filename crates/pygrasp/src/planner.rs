@@ -2,7 +2,7 @@
 
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use gmm_core::{pose_from_slice, Planner, PlannerConfig, Workspace};
+use gmm_core::{pose_from_slice, CheckOutcome, Grasp, Planner, PlannerConfig, Workspace};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use rayon::prelude::*;
@@ -29,10 +29,54 @@ pub struct PyGrasp {
     mahalanobis: f64,
     #[pyo3(get)]
     membership: f64,
+    check: Option<CheckOutcome>,
+    fingertips: Vec<f64>,
 }
 
 #[pymethods]
 impl PyGrasp {
+    /// Whether the planner checked this grasp against the geometry.
+    #[getter]
+    fn checked(&self) -> bool {
+        self.check.is_some()
+    }
+    /// The placement penetrates the object by at most `max_penetration`; None when unchecked.
+    #[getter]
+    fn collision_free(&self) -> Option<bool> {
+        self.check.map(|c| c.collision_free)
+    }
+    /// Smallest signed hand-object distance (m) at the placement, negative when penetrating,
+    /// capped at the clearance horizon; NaN when unchecked.
+    #[getter]
+    fn clearance(&self) -> f64 {
+        self.check.map_or(f64::NAN, |c| c.clearance)
+    }
+    /// Which try produced the grasp, from 1 (the paper's plan) to `max_attempts`.
+    #[getter]
+    fn attempts(&self) -> usize {
+        self.check.map_or(1, |c| c.attempt)
+    }
+    /// Placements checked in all (0 when unchecked).
+    #[getter]
+    fn checks(&self) -> usize {
+        self.check.map_or(0, |c| c.checks)
+    }
+    /// Component the grasp was projected onto.
+    #[getter]
+    fn component(&self) -> usize {
+        self.check.map_or(self.nearest_component, |c| c.component)
+    }
+    /// Distance (m) the palm was backed off along its approach axis.
+    #[getter]
+    fn backoff(&self) -> f64 {
+        self.check.map_or(0.0, |c| c.backoff)
+    }
+    /// Signed distance (m) of each fingertip to the object, shape (n_fingertips,); empty when
+    /// unchecked.
+    #[getter]
+    fn fingertip_distances<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.fingertips)
+    }
     /// Planned hand pose (x, y, z, qx, qy, qz, qw) in the world frame, shape (7,).
     #[getter]
     fn hand_pose<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -53,8 +97,17 @@ impl PyGrasp {
     }
     fn __repr__(&self) -> String {
         format!(
-            "Grasp(hand_pose={:?}, joints={:?}, projected={}, nearest_component={}, mahalanobis={:.4}, membership={:.4e})",
-            self.hand_pose, self.joints, self.projected, self.nearest_component, self.mahalanobis, self.membership
+            "Grasp(hand_pose={:?}, joints={:?}, projected={}, nearest_component={}, mahalanobis={:.4}, membership={:.4e}{})",
+            self.hand_pose,
+            self.joints,
+            self.projected,
+            self.nearest_component,
+            self.mahalanobis,
+            self.membership,
+            self.check.map_or(String::new(), |c| format!(
+                ", collision_free={}, clearance={:.4}, attempts={}",
+                c.collision_free, c.clearance, c.attempt
+            ))
         )
     }
 }
@@ -71,10 +124,61 @@ pub struct PyGraspBatch {
     nearest_component: Vec<i64>,
     mahalanobis: Vec<f64>,
     membership: Vec<f64>,
+    checked: bool,
+    n_tips: usize,
+    collision_free: Vec<bool>,
+    clearance: Vec<f64>,
+    attempts: Vec<i64>,
+    checks: Vec<i64>,
+    component: Vec<i64>,
+    backoff: Vec<f64>,
+    fingertips: Vec<f64>,
 }
 
 #[pymethods]
 impl PyGraspBatch {
+    /// Whether the planner checked the grasps against the geometry.
+    #[getter]
+    fn checked(&self) -> bool {
+        self.checked
+    }
+    /// Whether each placement is collision-free, shape (N,), bool (all False when unchecked).
+    #[getter]
+    fn collision_free<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        PyArray1::from_slice(py, &self.collision_free)
+    }
+    /// Clearance (m) of each placement, shape (N,) (NaN when unchecked).
+    #[getter]
+    fn clearance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.clearance)
+    }
+    /// Which try produced each grasp (1 = the paper's plan), shape (N,), int64.
+    #[getter]
+    fn attempts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        PyArray1::from_slice(py, &self.attempts)
+    }
+    /// Placements checked per query, shape (N,), int64.
+    #[getter]
+    fn checks<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        PyArray1::from_slice(py, &self.checks)
+    }
+    /// Component each grasp was projected onto, shape (N,), int64.
+    #[getter]
+    fn component<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        PyArray1::from_slice(py, &self.component)
+    }
+    /// Back-off distance (m) per grasp, shape (N,).
+    #[getter]
+    fn backoff<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.backoff)
+    }
+    /// Fingertip distances (m), shape (N, n_fingertips) (n_fingertips = 0 when unchecked).
+    #[getter]
+    fn fingertip_distances<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(PyArray1::from_slice(py, &self.fingertips)
+            .reshape([self.n, self.n_tips])?
+            .into_any())
+    }
     /// Planned hand poses in the world frame, shape (N, 7).
     #[getter]
     fn hand_pose<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
@@ -159,8 +263,8 @@ impl PyPlanner {
         self.ws.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    fn build(py: Python<'_>, model: gmm_core::GmmModel, sigma: f64) -> PyResult<Self> {
-        let planner = Planner::with_config(model.clone(), PlannerConfig { sigma }).map_err(model_error)?;
+    fn build(py: Python<'_>, model: gmm_core::GmmModel, config: PlannerConfig) -> PyResult<Self> {
+        let planner = Planner::with_config(model.clone(), config).map_err(model_error)?;
         let ws = Workspace::new(&planner);
         Ok(Self {
             planner: Arc::new(planner),
@@ -173,19 +277,64 @@ impl PyPlanner {
 #[pymethods]
 impl PyPlanner {
     /// Precomputes a planner for `model`. A query is projected when its Mahalanobis distance to
-    /// every component exceeds `sigma` (the paper uses 1).
+    /// every component exceeds `sigma` (the paper uses 1). When the model carries geometry and
+    /// `check_geometry` is true, every plan is checked against the object and, if the placement
+    /// penetrates by more than `max_penetration` (m), up to `max_attempts` tries are made on the
+    /// next-nearest components, each with up to `backoff_steps` back-off repairs along the
+    /// approach axis (`backoff_margin` m beyond the depth). Clearances are measured up to
+    /// `clearance_horizon` (m).
     #[new]
-    #[pyo3(signature = (model, sigma=1.0))]
-    fn new(py: Python<'_>, model: &PyGmmModel, sigma: f64) -> PyResult<Self> {
-        Self::build(py, model.inner.clone(), sigma)
+    #[pyo3(signature = (model, sigma=1.0, *, check_geometry=true, max_attempts=4, max_penetration=1e-3, clearance_horizon=1e-2, backoff_steps=0, backoff_margin=2e-3))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        model: &PyGmmModel,
+        sigma: f64,
+        check_geometry: bool,
+        max_attempts: usize,
+        max_penetration: f64,
+        clearance_horizon: f64,
+        backoff_steps: usize,
+        backoff_margin: f64,
+    ) -> PyResult<Self> {
+        let config = PlannerConfig {
+            sigma,
+            check_geometry,
+            max_attempts,
+            max_penetration,
+            clearance_horizon,
+            backoff_steps,
+            backoff_margin,
+        };
+        Self::build(py, model.inner.clone(), config)
     }
 
-    /// Loads a model file and precomputes a planner for it.
+    /// Loads a model file and precomputes a planner for it (keywords as for the constructor).
     #[staticmethod]
-    #[pyo3(signature = (path, sigma=1.0))]
-    fn load(py: Python<'_>, path: std::path::PathBuf, sigma: f64) -> PyResult<Self> {
+    #[pyo3(signature = (path, sigma=1.0, *, check_geometry=true, max_attempts=4, max_penetration=1e-3, clearance_horizon=1e-2, backoff_steps=0, backoff_margin=2e-3))]
+    #[allow(clippy::too_many_arguments)]
+    fn load(
+        py: Python<'_>,
+        path: std::path::PathBuf,
+        sigma: f64,
+        check_geometry: bool,
+        max_attempts: usize,
+        max_penetration: f64,
+        clearance_horizon: f64,
+        backoff_steps: usize,
+        backoff_margin: f64,
+    ) -> PyResult<Self> {
         let model = gmm_core::GmmModel::load(path).map_err(model_error)?;
-        Self::build(py, model, sigma)
+        let config = PlannerConfig {
+            sigma,
+            check_geometry,
+            max_attempts,
+            max_penetration,
+            clearance_horizon,
+            backoff_steps,
+            backoff_margin,
+        };
+        Self::build(py, model, config)
     }
 
     /// The model this planner was built from.
@@ -226,6 +375,8 @@ impl PyPlanner {
                     nearest_component: g.plan.nearest_component,
                     mahalanobis: g.plan.mahalanobis,
                     membership: g.plan.membership,
+                    check: g.check,
+                    fingertips: ws.fingertip_distances().to_vec(),
                 })
             })
         })
@@ -271,54 +422,127 @@ impl PyPlanner {
             pose_from_slice("object_pose", o).map_err(|e| bad_argument(format!("row {i}: {e}")))?;
         }
         let dout = planner.n_outputs();
-        let mut out = PyGraspBatch::zeroed(n, dout);
+        let n_tips = planner.geometry().map_or(0, |g| g.fingertip_names().len());
+        let mut out = PyGraspBatch::zeroed(n, dout, planner.geometry().is_some(), n_tips);
         let failure: Option<(usize, gmm_core::QueryError)> = py.detach(|| {
             // Every output is cut into the same row chunks, so each work item writes its rows in
             // place: no per-row pushes, no concatenation afterwards.
-            let c = BATCH_CHUNK;
-            out.hand_pose
-                .par_chunks_mut(c * 7)
-                .zip(out.joints.par_chunks_mut(c * dout.max(1)))
-                .zip(out.joints_cov.par_chunks_mut(c * dout.max(1) * dout.max(1)))
-                .zip(out.projected.par_chunks_mut(c))
-                .zip(out.nearest_component.par_chunks_mut(c))
-                .zip(out.mahalanobis.par_chunks_mut(c))
-                .zip(out.membership.par_chunks_mut(c))
-                .enumerate()
-                .map(
-                    |(chunk, ((((((poses, joints), covs), projected), nearest), maha), memb))| {
-                        let mut ws = Workspace::new(planner);
-                        for r in 0..projected.len() {
-                            let i = chunk * c + r;
-                            let obj = if per_row_object {
-                                &objects[i * 7..i * 7 + 7]
-                            } else {
-                                &objects[..]
-                            };
-                            let g = planner
-                                .plan(&hands[i * 7..i * 7 + 7], obj, &mut ws)
-                                .map_err(|e| (i, e))?;
-                            poses[r * 7..r * 7 + 7].copy_from_slice(&g.hand_pose);
-                            joints[r * dout..(r + 1) * dout].copy_from_slice(ws.joints());
-                            covs[r * dout * dout..(r + 1) * dout * dout].copy_from_slice(ws.joints_cov());
-                            projected[r] = g.plan.projected;
-                            nearest[r] = g.plan.nearest_component as i64;
-                            maha[r] = g.plan.mahalanobis;
-                            memb[r] = g.plan.membership;
-                        }
-                        Ok(())
-                    },
-                )
+            out.row_chunks(BATCH_CHUNK)
+                .into_par_iter()
+                .map(|mut rows| {
+                    let mut ws = Workspace::new(planner);
+                    for r in 0..rows.projected.len() {
+                        let i = rows.start + r;
+                        let obj = if per_row_object {
+                            &objects[i * 7..i * 7 + 7]
+                        } else {
+                            &objects[..]
+                        };
+                        let g = planner
+                            .plan(&hands[i * 7..i * 7 + 7], obj, &mut ws)
+                            .map_err(|e| (i, e))?;
+                        rows.write(r, &g, &ws);
+                    }
+                    Ok(())
+                })
                 .find_any(|r: &Result<(), (usize, gmm_core::QueryError)>| r.is_err())
                 .and_then(Result::err)
         });
         if let Some((i, e)) = failure {
             return Err(bad_argument(format!("row {i}: {e}")));
         }
-        // A model without outputs had one placeholder slot per row, to keep the chunks aligned.
-        out.joints.truncate(n * dout);
-        out.joints_cov.truncate(n * dout * dout);
         Ok(out)
+    }
+
+    /// Checks a given placement against the geometry: the palm at `palm_pose` (7,) in the
+    /// object frame with model outputs `outputs` (n_outputs,). Returns (clearance,
+    /// fingertip_distances) in metres. Raises QueryError when the planner has no geometry.
+    fn check_placement<'py>(
+        &self,
+        py: Python<'py>,
+        palm_pose: &Bound<'py, PyAny>,
+        outputs: &Bound<'py, PyAny>,
+    ) -> PyResult<(f64, Bound<'py, PyArray1<f64>>)> {
+        let (o, _) = to_f64(outputs, "outputs", bad_argument)?;
+        with_pose(palm_pose, "palm_pose", |p| {
+            let mut ws = self.workspace();
+            let c = self
+                .planner
+                .check_placement(p, &o, &mut ws)
+                .map_err(query_error)?;
+            Ok((c, PyArray1::from_slice(py, ws.fingertip_distances())))
+        })
+    }
+
+    /// Link poses (x, y, z, qx, qy, qz, qw) in the object frame for the palm at `palm_pose`
+    /// (7,) in the object frame and model outputs `outputs`, shape (n_links, 7), in the order of
+    /// `link_names`: the core's own forward kinematics.
+    fn link_poses<'py>(
+        &self,
+        py: Python<'py>,
+        palm_pose: &Bound<'py, PyAny>,
+        outputs: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let (o, _) = to_f64(outputs, "outputs", bad_argument)?;
+        with_pose(palm_pose, "palm_pose", |p| {
+            let mut ws = self.workspace();
+            self.planner
+                .check_placement(p, &o, &mut ws)
+                .map_err(query_error)?;
+            let links = ws.check_workspace().map_or(&[][..], |c| c.link_poses());
+            let mut flat = Vec::with_capacity(links.len() * 7);
+            for l in links {
+                let (t, q) = (l.translation, l.rotation);
+                flat.extend_from_slice(&[t.x, t.y, t.z, q.x, q.y, q.z, q.w]);
+            }
+            Ok(PyArray1::from_vec(py, flat).reshape([links.len(), 7])?.into_any())
+        })
+    }
+
+    /// Link names of the geometry's chain (empty without geometry).
+    #[getter]
+    fn link_names(&self) -> Vec<String> {
+        self.planner
+            .geometry()
+            .map_or_else(Vec::new, |g| g.link_names().to_vec())
+    }
+
+    /// Fingertip names, in the order of `fingertip_distances` (empty without geometry).
+    #[getter]
+    fn fingertip_names(&self) -> Vec<String> {
+        self.planner
+            .geometry()
+            .map_or_else(Vec::new, |g| g.fingertip_names().to_vec())
+    }
+
+    /// Whether planned grasps are checked against the model's geometry.
+    #[getter]
+    fn checks_geometry(&self) -> bool {
+        self.planner.geometry().is_some()
+    }
+
+    /// Tries per query when a placement collides.
+    #[getter]
+    fn max_attempts(&self) -> usize {
+        self.planner.config().max_attempts
+    }
+
+    /// Penetration (m) still counted collision-free.
+    #[getter]
+    fn max_penetration(&self) -> f64 {
+        self.planner.config().max_penetration
+    }
+
+    /// Distance (m) up to which clearances are measured.
+    #[getter]
+    fn clearance_horizon(&self) -> f64 {
+        self.planner.config().clearance_horizon
+    }
+
+    /// Back-off repairs per try.
+    #[getter]
+    fn backoff_steps(&self) -> usize {
+        self.planner.config().backoff_steps
     }
 
     /// Plans a query already in the model's query dimensions (object frame, encoded orientation,
@@ -386,27 +610,133 @@ impl PyPlanner {
 
     fn __repr__(&self) -> String {
         format!(
-            "Planner(K={}, query_dims={}, outputs={}, sigma={})",
+            "Planner(K={}, query_dims={}, outputs={}, sigma={}, checks_geometry={})",
             self.planner.n_components(),
             self.planner.n_query(),
             self.planner.n_outputs(),
-            self.planner.config().sigma
+            self.planner.config().sigma,
+            self.planner.geometry().is_some()
         )
     }
 }
 
 impl PyGraspBatch {
-    fn zeroed(n: usize, dout: usize) -> Self {
+    fn zeroed(n: usize, dout: usize, checked: bool, n_tips: usize) -> Self {
         Self {
             n,
             dout,
             hand_pose: vec![0.0; n * 7],
-            joints: vec![0.0; n * dout.max(1)],
-            joints_cov: vec![0.0; n * dout.max(1) * dout.max(1)],
+            joints: vec![0.0; n * dout],
+            joints_cov: vec![0.0; n * dout * dout],
             projected: vec![false; n],
             nearest_component: vec![0; n],
             mahalanobis: vec![0.0; n],
             membership: vec![0.0; n],
+            checked,
+            n_tips,
+            collision_free: vec![false; n],
+            clearance: vec![f64::NAN; n],
+            attempts: vec![1; n],
+            checks: vec![0; n],
+            component: vec![0; n],
+            backoff: vec![0.0; n],
+            fingertips: vec![0.0; n * n_tips],
+        }
+    }
+
+    /// Disjoint mutable views of `chunk` rows each, for parallel in-place writes.
+    fn row_chunks(&mut self, chunk: usize) -> Vec<Rows<'_>> {
+        fn take<'a, T>(s: &mut &'a mut [T], n: usize) -> &'a mut [T] {
+            let all = std::mem::take(s);
+            let (a, b) = all.split_at_mut(n.min(all.len()));
+            *s = b;
+            a
+        }
+        let (dout, tips) = (self.dout, self.n_tips);
+        let mut hp = &mut self.hand_pose[..];
+        let mut jo = &mut self.joints[..];
+        let mut jc = &mut self.joints_cov[..];
+        let mut pr = &mut self.projected[..];
+        let mut ne = &mut self.nearest_component[..];
+        let mut ma = &mut self.mahalanobis[..];
+        let mut me = &mut self.membership[..];
+        let mut cf = &mut self.collision_free[..];
+        let mut cl = &mut self.clearance[..];
+        let mut at = &mut self.attempts[..];
+        let mut ch = &mut self.checks[..];
+        let mut co = &mut self.component[..];
+        let mut bo = &mut self.backoff[..];
+        let mut ft = &mut self.fingertips[..];
+        let mut out = Vec::with_capacity(self.n.div_ceil(chunk.max(1)));
+        let mut start = 0;
+        while start < self.n {
+            let m = chunk.min(self.n - start);
+            out.push(Rows {
+                start,
+                dout,
+                tips,
+                hand_pose: take(&mut hp, m * 7),
+                joints: take(&mut jo, m * dout),
+                joints_cov: take(&mut jc, m * dout * dout),
+                projected: take(&mut pr, m),
+                nearest: take(&mut ne, m),
+                mahalanobis: take(&mut ma, m),
+                membership: take(&mut me, m),
+                collision_free: take(&mut cf, m),
+                clearance: take(&mut cl, m),
+                attempts: take(&mut at, m),
+                checks: take(&mut ch, m),
+                component: take(&mut co, m),
+                backoff: take(&mut bo, m),
+                fingertips: take(&mut ft, m * tips),
+            });
+            start += m;
+        }
+        out
+    }
+}
+
+/// Rows `start..start + projected.len()` of every output of a batch.
+struct Rows<'a> {
+    start: usize,
+    dout: usize,
+    tips: usize,
+    hand_pose: &'a mut [f64],
+    joints: &'a mut [f64],
+    joints_cov: &'a mut [f64],
+    projected: &'a mut [bool],
+    nearest: &'a mut [i64],
+    mahalanobis: &'a mut [f64],
+    membership: &'a mut [f64],
+    collision_free: &'a mut [bool],
+    clearance: &'a mut [f64],
+    attempts: &'a mut [i64],
+    checks: &'a mut [i64],
+    component: &'a mut [i64],
+    backoff: &'a mut [f64],
+    fingertips: &'a mut [f64],
+}
+
+impl Rows<'_> {
+    #[inline]
+    fn write(&mut self, r: usize, g: &Grasp, ws: &Workspace) {
+        let (dout, tips) = (self.dout, self.tips);
+        self.hand_pose[r * 7..r * 7 + 7].copy_from_slice(&g.hand_pose);
+        self.joints[r * dout..(r + 1) * dout].copy_from_slice(ws.joints());
+        self.joints_cov[r * dout * dout..(r + 1) * dout * dout].copy_from_slice(ws.joints_cov());
+        self.projected[r] = g.plan.projected;
+        self.nearest[r] = g.plan.nearest_component as i64;
+        self.mahalanobis[r] = g.plan.mahalanobis;
+        self.membership[r] = g.plan.membership;
+        self.component[r] = g.plan.nearest_component as i64;
+        if let Some(c) = g.check {
+            self.collision_free[r] = c.collision_free;
+            self.clearance[r] = c.clearance;
+            self.attempts[r] = c.attempt as i64;
+            self.checks[r] = c.checks as i64;
+            self.component[r] = c.component as i64;
+            self.backoff[r] = c.backoff;
+            self.fingertips[r * tips..(r + 1) * tips].copy_from_slice(ws.fingertip_distances());
         }
     }
 }

@@ -1,0 +1,524 @@
+//! Plan-time geometry: forward kinematics of the hand and parry distance queries between its link
+//! hulls and the object's hulls.
+//!
+//! [`HandObjectGeometry`] is compiled once from a model's [`GeometrySpec`]; a query then runs in a
+//! caller-owned [`CheckWorkspace`] (link poses, a GJK simplex and an EPA whose buffers are grown
+//! once at construction), so a check allocates nothing.
+//!
+//! Cost control: a link hull is tested against an object hull only when their axis-aligned
+//! boxes (object frame) come within the clearance horizon; only such pairs run GJK, and only
+//! penetrating pairs run EPA. Clearances beyond the horizon are reported as the horizon.
+
+use parry3d_f64::math::{Pose, Rotation, Vector};
+use parry3d_f64::query::epa::EPA;
+use parry3d_f64::query::gjk::{self, ConstantPoint, CsoPoint, GJKResult, VoronoiSimplex};
+use parry3d_f64::shape::{Ball, ConvexPolyhedron, SupportMap};
+
+use crate::error::ModelError;
+use crate::geometry::{GeometrySpec, JointKind, JointValue};
+
+/// Whether the points span a volume: the farthest point from the plane through three spread-out
+/// points must be off it by more than 1e-9 of the set's extent.
+fn spans_volume(v: &[Vector]) -> bool {
+    let Some(&a) = v.first() else { return false };
+    let far = |score: &dyn Fn(Vector) -> f64| {
+        v.iter().copied().fold((a, 0.0), |best, p| {
+            let s = score(p);
+            if s > best.1 {
+                (p, s)
+            } else {
+                best
+            }
+        })
+    };
+    let (b, ab) = far(&|p| (p - a).length());
+    if ab <= 0.0 {
+        return false;
+    }
+    let u = (b - a) / ab;
+    let (c, _) = far(&|p| (p - a).cross(u).length());
+    let n = (c - a).cross(b - a);
+    let Some(n) = n.try_normalize() else { return false };
+    let (_, h) = far(&|p| (p - a).dot(n).abs());
+    h > 1e-9 * ab
+}
+
+/// parry's convex hull of a point set; `None` when the points span no volume.
+pub(crate) fn convex_hull(pts: &[[f64; 3]]) -> Option<ConvexPolyhedron> {
+    let v: Vec<Vector> = pts.iter().map(|p| Vector::new(p[0], p[1], p[2])).collect();
+    if !spans_volume(&v) {
+        return None;
+    }
+    // parry's hull builder panics on some degenerate inputs rather than returning None; a model
+    // file must never take the process down, so the panic is contained here (load time only).
+    std::panic::catch_unwind(|| ConvexPolyhedron::from_convex_hull(&v))
+        .ok()
+        .flatten()
+}
+
+#[inline]
+fn pose_from_array(p: &[f64; 7]) -> Pose {
+    Pose::from_parts(
+        Vector::new(p[0], p[1], p[2]),
+        Rotation::from_xyzw(p[3], p[4], p[5], p[6]).normalize(),
+    )
+}
+
+/// A convex hull and its axis-aligned box in its own frame.
+#[derive(Debug, Clone)]
+struct Hull {
+    shape: ConvexPolyhedron,
+    center: Vector,
+    half: Vector,
+}
+
+impl Hull {
+    fn new(field: &str, pts: &[[f64; 3]]) -> Result<Self, ModelError> {
+        let shape = convex_hull(pts).ok_or_else(|| ModelError::Geometry {
+            field: field.into(),
+            reason: "the points are coplanar or degenerate (no volume)".into(),
+        })?;
+        let aabb = shape.local_aabb();
+        Ok(Self {
+            center: aabb.center(),
+            half: aabb.half_extents(),
+            shape,
+        })
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Joint {
+    kind: JointKind,
+    parent: usize,
+    child: usize,
+    origin: Pose,
+    axis: Vector,
+    lower: f64,
+    upper: f64,
+    value: JointValue,
+}
+
+/// A hand's chain and hulls and an object's hulls, compiled for queries.
+#[derive(Debug, Clone)]
+pub struct HandObjectGeometry {
+    root_in_palm: Pose,
+    n_links: usize,
+    joints: Vec<Joint>,
+    /// `(link, hull)` for every link hull.
+    link_hulls: Vec<(usize, Hull)>,
+    object: Vec<Hull>,
+    /// Box around all object hulls.
+    object_center: Vector,
+    object_half: Vector,
+    fingertips: Vec<(usize, Vector)>,
+    link_names: Vec<String>,
+    fingertip_names: Vec<String>,
+}
+
+/// Scratch memory for geometry checks. Create it once per thread with [`CheckWorkspace::new`].
+pub struct CheckWorkspace {
+    values: Vec<f64>,
+    links: Vec<Pose>,
+    fingertips: Vec<f64>,
+    simplex: VoronoiSimplex,
+    epa: EPA,
+}
+
+impl Clone for CheckWorkspace {
+    /// A fresh EPA (parry's is not `Clone`), warmed up like a new workspace.
+    fn clone(&self) -> Self {
+        let mut ws = Self {
+            values: self.values.clone(),
+            links: self.links.clone(),
+            fingertips: self.fingertips.clone(),
+            simplex: self.simplex.clone(),
+            epa: EPA::new(),
+        };
+        ws.warm_up();
+        ws
+    }
+}
+
+impl std::fmt::Debug for CheckWorkspace {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CheckWorkspace")
+            .field("links", &self.links.len())
+            .field("fingertips", &self.fingertips)
+            .finish()
+    }
+}
+
+impl CheckWorkspace {
+    /// Scratch memory sized for `geometry`.
+    pub fn new(geometry: &HandObjectGeometry) -> Self {
+        let mut ws = Self {
+            values: vec![0.0; geometry.joints.len()],
+            links: vec![Pose::IDENTITY; geometry.n_links],
+            fingertips: vec![0.0; geometry.fingertips.len()],
+            simplex: VoronoiSimplex::new(),
+            epa: EPA::new(),
+        };
+        ws.warm_up();
+        ws
+    }
+
+    /// EPA keeps its vertex, face and heap buffers between calls; a deep penetration of two
+    /// balls (smooth, so EPA runs to its iteration cap) grows them to their working size here, so
+    /// that checks do not allocate later.
+    fn warm_up(&mut self) {
+        let ball = Ball::new(1.0);
+        for offset in [0.0, 0.3, 1.0, 1.7] {
+            let pos12 = Pose::from_translation(Vector::new(offset, 0.1 * offset, 0.0));
+            let _ = signed_distance(&pos12, &ball, &ball, 1.0, &mut self.simplex, &mut self.epa);
+        }
+    }
+
+    /// Whether this workspace was made for `geometry` (same numbers of joints, links, fingertips).
+    #[inline]
+    pub fn fits(&self, geometry: &HandObjectGeometry) -> bool {
+        self.values.len() == geometry.joints.len()
+            && self.links.len() == geometry.n_links
+            && self.fingertips.len() == geometry.fingertips.len()
+    }
+
+    /// Signed distances (m) from each fingertip point to the object after the last check:
+    /// positive outside, negative inside (the depth in the deepest hull).
+    #[inline]
+    pub fn fingertip_distances(&self) -> &[f64] {
+        &self.fingertips
+    }
+
+    /// Link poses (object frame) of the last check, in the geometry's link order.
+    #[inline]
+    pub fn link_poses(&self) -> &[Pose] {
+        &self.links
+    }
+}
+
+/// Signed distance between `g1` and `g2` (pose of `g2` in `g1`'s frame: `pos12`), or `None` when
+/// it exceeds `max_dist`. Negative: penetration depth by EPA.
+#[inline]
+fn signed_distance<G1: SupportMap + ?Sized, G2: SupportMap + ?Sized>(
+    pos12: &Pose,
+    g1: &G1,
+    g2: &G2,
+    max_dist: f64,
+    simplex: &mut VoronoiSimplex,
+    epa: &mut EPA,
+) -> Option<f64> {
+    let dir = pos12.translation.try_normalize().unwrap_or(Vector::X);
+    simplex.reset(CsoPoint::from_shapes(pos12, g1, g2, dir));
+    match gjk::closest_points(pos12, g1, g2, max_dist, true, simplex) {
+        GJKResult::ClosestPoints(p1, p2, n) => Some((p2 - p1).dot(n)),
+        // Same convention as parry's own contact query: EPA's points and normal are in g1's frame.
+        GJKResult::Intersection => match epa.closest_points(pos12, g1, g2, simplex) {
+            Some((p1, p2, n)) => Some((p2 - p1).dot(n).min(0.0)),
+            // EPA gives up only on degenerate, grazing configurations: depth zero.
+            None => Some(0.0),
+        },
+        GJKResult::Proximity(_) | GJKResult::NoIntersection(_) => None,
+    }
+}
+
+/// Whether two boxes (centre, half extents) come within `gap` of each other.
+#[inline(always)]
+fn boxes_near(c1: Vector, h1: Vector, c2: Vector, h2: Vector, gap: f64) -> bool {
+    let d = (c1 - c2).abs() - h1 - h2;
+    d.max_element() <= gap
+}
+
+/// Distance from a point to a box (0 inside).
+#[inline(always)]
+fn box_distance(p: Vector, c: Vector, h: Vector) -> f64 {
+    ((p - c).abs() - h).max(Vector::ZERO).length()
+}
+
+impl HandObjectGeometry {
+    /// Compiles a validated spec. Errors with [`ModelError::Geometry`] when a hull has no volume.
+    pub fn new(spec: &GeometrySpec) -> Result<Self, ModelError> {
+        let h = &spec.hand;
+        let joints = h
+            .joints
+            .iter()
+            .map(|j| Joint {
+                kind: j.kind,
+                parent: j.parent,
+                child: j.child,
+                origin: pose_from_array(&j.origin),
+                axis: Vector::new(j.axis[0], j.axis[1], j.axis[2]),
+                lower: j.lower,
+                upper: j.upper,
+                value: j.value,
+            })
+            .collect();
+        let mut link_hulls = Vec::new();
+        for (i, l) in h.links.iter().enumerate() {
+            for (k, pts) in l.hulls.iter().enumerate() {
+                link_hulls.push((
+                    i,
+                    Hull::new(&format!("geometry.hand.links[{i}].hulls[{k}]"), pts)?,
+                ));
+            }
+        }
+        let object = spec
+            .object
+            .hulls
+            .iter()
+            .enumerate()
+            .map(|(k, pts)| Hull::new(&format!("geometry.object.hulls[{k}]"), pts))
+            .collect::<Result<Vec<_>, _>>()?;
+        let (mut lo, mut hi) = (Vector::splat(f64::INFINITY), Vector::splat(f64::NEG_INFINITY));
+        for o in &object {
+            lo = lo.min(o.center - o.half);
+            hi = hi.max(o.center + o.half);
+        }
+        Ok(Self {
+            root_in_palm: pose_from_array(&h.root_in_palm),
+            n_links: h.links.len(),
+            joints,
+            link_hulls,
+            object,
+            object_center: (lo + hi) * 0.5,
+            object_half: (hi - lo) * 0.5,
+            fingertips: h
+                .fingertips
+                .iter()
+                .map(|t| (t.link, Vector::new(t.point[0], t.point[1], t.point[2])))
+                .collect(),
+            link_names: h.links.iter().map(|l| l.name.clone()).collect(),
+            fingertip_names: h.fingertips.iter().map(|t| t.name.clone()).collect(),
+        })
+    }
+
+    /// Number of links of the chain.
+    #[inline]
+    pub fn n_links(&self) -> usize {
+        self.n_links
+    }
+    /// Link names, in link order.
+    pub fn link_names(&self) -> &[String] {
+        &self.link_names
+    }
+    /// Fingertip names, in the order of [`CheckWorkspace::fingertip_distances`].
+    pub fn fingertip_names(&self) -> &[String] {
+        &self.fingertip_names
+    }
+    /// Number of object hulls.
+    pub fn n_object_hulls(&self) -> usize {
+        self.object.len()
+    }
+    /// Number of link hulls.
+    pub fn n_link_hulls(&self) -> usize {
+        self.link_hulls.len()
+    }
+
+    /// Joint values for placing the hand: outputs (clamped to the limits), constants, then
+    /// followers from their clamped leaders, each clamped to its own limits.
+    #[inline]
+    fn joint_values(&self, outputs: &[f64], values: &mut [f64]) {
+        for (v, j) in values.iter_mut().zip(&self.joints) {
+            *v = match j.value {
+                JointValue::Output(o) => outputs.get(o).copied().unwrap_or(0.0),
+                JointValue::Constant(c) => c,
+                JointValue::Follow { .. } => 0.0,
+            };
+            if j.kind != JointKind::Fixed {
+                *v = v.clamp(j.lower, j.upper);
+            }
+        }
+        for i in 0..values.len() {
+            let j = &self.joints[i];
+            if let JointValue::Follow { joint, ratio, offset } = j.value {
+                let v = ratio * values[joint] + offset;
+                values[i] = if j.kind == JointKind::Fixed {
+                    v
+                } else {
+                    v.clamp(j.lower, j.upper)
+                };
+            }
+        }
+    }
+
+    /// Forward kinematics: link poses in the object frame for the palm at `palm` (object frame)
+    /// and the model outputs `outputs`, into `ws.link_poses()`.
+    #[inline]
+    pub fn link_poses(&self, palm: &Pose, outputs: &[f64], ws: &mut CheckWorkspace) {
+        let CheckWorkspace { values, links, .. } = ws;
+        self.joint_values(outputs, values);
+        links[0] = *palm * self.root_in_palm;
+        for (j, &v) in self.joints.iter().zip(values.iter()) {
+            let motion = match j.kind {
+                JointKind::Revolute => Pose::from_rotation(Rotation::from_axis_angle(j.axis, v)),
+                JointKind::Prismatic => Pose::from_translation(j.axis * v),
+                JointKind::Fixed => Pose::IDENTITY,
+            };
+            links[j.child] = links[j.parent] * j.origin * motion;
+        }
+    }
+
+    /// Smallest signed distance between any link hull and the object at the link poses in `ws`
+    /// (from [`link_poses`](Self::link_poses)): negative is the deepest penetration, and values
+    /// beyond `horizon` are reported as `horizon`.
+    pub fn clearance_at_links(&self, horizon: f64, ws: &mut CheckWorkspace) -> f64 {
+        let CheckWorkspace {
+            links, simplex, epa, ..
+        } = ws;
+        let mut best = horizon;
+        for (link, hull) in &self.link_hulls {
+            let pose = &links[*link];
+            let m = pose.rotation;
+            // World box of the link hull: centre moved, half extents through |R|.
+            let c = pose.transform_point(hull.center);
+            let (cx, cy, cz) = (m * Vector::X, m * Vector::Y, m * Vector::Z);
+            let h = cx.abs() * hull.half.x + cy.abs() * hull.half.y + cz.abs() * hull.half.z;
+            if !boxes_near(c, h, self.object_center, self.object_half, best) {
+                continue;
+            }
+            let pos12 = pose.inverse();
+            for o in &self.object {
+                if !boxes_near(c, h, o.center, o.half, best) {
+                    continue;
+                }
+                if let Some(d) = signed_distance(&pos12, &hull.shape, &o.shape, best, simplex, epa) {
+                    best = best.min(d);
+                }
+            }
+        }
+        best
+    }
+
+    /// Signed distance of each fingertip point to the object at the link poses in `ws`, into
+    /// `ws.fingertip_distances()`: exact outside (branch and bound over the hulls' boxes),
+    /// and inside the depth in the deepest hull.
+    pub fn fingertip_distances_at_links(&self, ws: &mut CheckWorkspace) {
+        let CheckWorkspace {
+            links,
+            fingertips,
+            simplex,
+            epa,
+            ..
+        } = ws;
+        for (out, (link, point)) in fingertips.iter_mut().zip(&self.fingertips) {
+            let p = links[*link].transform_point(*point);
+            let tip = ConstantPoint(p);
+            let mut best = f64::INFINITY;
+            for o in &self.object {
+                if box_distance(p, o.center, o.half) >= best.max(0.0) {
+                    continue;
+                }
+                let max = if best.is_finite() { best.max(0.0) } else { f64::MAX };
+                if let Some(d) = signed_distance(&Pose::IDENTITY, &o.shape, &tip, max, simplex, epa) {
+                    best = best.min(d);
+                }
+            }
+            *out = best;
+        }
+    }
+
+    /// Places the hand (`palm` in the object frame, `outputs` from the model) and returns its
+    /// clearance (see [`clearance_at_links`](Self::clearance_at_links)).
+    #[inline]
+    pub fn clearance(&self, palm: &Pose, outputs: &[f64], horizon: f64, ws: &mut CheckWorkspace) -> f64 {
+        self.link_poses(palm, outputs, ws);
+        self.clearance_at_links(horizon, ws)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{FingertipSpec, HandSpec, JointSpec, LinkSpec, ObjectSpec};
+
+    fn cube(c: [f64; 3], h: f64) -> Vec<[f64; 3]> {
+        let mut v = Vec::new();
+        for sx in [-1.0, 1.0] {
+            for sy in [-1.0, 1.0] {
+                for sz in [-1.0, 1.0] {
+                    v.push([c[0] + sx * h, c[1] + sy * h, c[2] + sz * h]);
+                }
+            }
+        }
+        v
+    }
+
+    /// A one-finger "hand": a 2 cm palm cube and a 1 cm fingertip cube on a revolute joint.
+    fn spec() -> GeometrySpec {
+        GeometrySpec {
+            hand: HandSpec {
+                name: "toy".into(),
+                root_in_palm: [0.0, 0.0, -0.01, 0.0, 0.0, 0.0, 1.0],
+                links: vec![
+                    LinkSpec {
+                        name: "palm".into(),
+                        hulls: vec![cube([0.0; 3], 0.01)],
+                    },
+                    LinkSpec {
+                        name: "tip".into(),
+                        hulls: vec![cube([0.05, 0.0, 0.0], 0.005)],
+                    },
+                ],
+                joints: vec![JointSpec {
+                    name: "j".into(),
+                    kind: JointKind::Revolute,
+                    parent: 0,
+                    child: 1,
+                    origin: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                    axis: [0.0, 0.0, 1.0],
+                    lower: -1.0,
+                    upper: 1.0,
+                    value: JointValue::Output(0),
+                }],
+                fingertips: vec![FingertipSpec {
+                    name: "tip".into(),
+                    link: 1,
+                    point: [0.055, 0.0, 0.0],
+                }],
+            },
+            object: ObjectSpec {
+                name: "cube".into(),
+                hulls: vec![cube([0.0, 0.0, 0.1], 0.05)],
+            },
+        }
+    }
+
+    #[test]
+    fn clearance_of_separated_and_penetrating_cubes() {
+        let mut s = spec();
+        s.validate(1, Some("toy")).unwrap();
+        let g = HandObjectGeometry::new(&s).unwrap();
+        let mut ws = CheckWorkspace::new(&g);
+        // Palm cube spans z in [-0.02, 0]; object face at z = 0.05: gap 0.05 (beyond horizon).
+        let palm = Pose::IDENTITY;
+        assert_eq!(g.clearance(&palm, &[0.0], 0.01, &mut ws), 0.01);
+        assert!((g.clearance(&palm, &[0.0], 1.0, &mut ws) - 0.05).abs() < 1e-9);
+        // Palm raised by 0.053: the palm's top face 3 mm inside the object.
+        let up = Pose::from_translation(Vector::new(0.0, 0.0, 0.053));
+        assert!((g.clearance(&up, &[0.0], 0.01, &mut ws) + 0.003).abs() < 1e-9);
+        g.fingertip_distances_at_links(&mut ws);
+        // Fingertip point at (0.055, 0, 0.043): 7 mm below the face z = 0.05, 5 mm outside x.
+        let d = ws.fingertip_distances()[0];
+        assert!((d - 0.005f64.hypot(0.007)).abs() < 1e-9, "{d}");
+    }
+
+    #[test]
+    fn joint_turns_the_fingertip() {
+        let mut s = spec();
+        s.validate(1, None).unwrap();
+        let g = HandObjectGeometry::new(&s).unwrap();
+        let mut ws = CheckWorkspace::new(&g);
+        g.link_poses(&Pose::IDENTITY, &[std::f64::consts::FRAC_PI_2], &mut ws);
+        // Clamped to the upper limit of 1 rad.
+        let t = ws.link_poses()[1].transform_point(Vector::new(0.05, 0.0, 0.0));
+        assert!((t.x - 0.05 * 1f64.cos()).abs() < 1e-12 && (t.y - 0.05 * 1f64.sin()).abs() < 1e-12);
+        assert!((t.z + 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn degenerate_hull_is_an_error() {
+        let mut s = spec();
+        s.object.hulls[0] = vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]];
+        let e = s.validate(1, None).unwrap_err().to_string();
+        assert!(e.contains("geometry.object.hulls[0]"), "{e}");
+    }
+}

@@ -1,0 +1,331 @@
+//! The geometry section of a model file (`docs/geometry-format.md`): the hand's kinematic chain,
+//! its link collision hulls and the object's collision hulls.
+//!
+//! [`GeometrySpec`] is the file's layout, checked by [`GeometrySpec::validate`] when a model is
+//! built or loaded; the planner compiles it into parry shapes ([`crate::collision`]).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ModelError;
+use crate::QUATERNION_NORM_TOLERANCE;
+
+/// The hand and object geometry that travels with a model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GeometrySpec {
+    pub hand: HandSpec,
+    pub object: ObjectSpec,
+}
+
+/// The hand: kinematic chain, link hulls and fingertip points.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandSpec {
+    /// Hand name; equals the model's `metadata.hand` when that is set.
+    pub name: String,
+    /// Pose of the root link frame in the palm frame, `(x, y, z, qx, qy, qz, qw)`.
+    pub root_in_palm: [f64; 7],
+    /// `links[0]` is the root.
+    pub links: Vec<LinkSpec>,
+    /// In topological order.
+    pub joints: Vec<JointSpec>,
+    #[serde(default)]
+    pub fingertips: Vec<FingertipSpec>,
+}
+
+/// One link and its collision hulls (link frame).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkSpec {
+    pub name: String,
+    #[serde(default)]
+    pub hulls: Vec<Vec<[f64; 3]>>,
+}
+
+/// How a joint moves its child.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JointKind {
+    Revolute,
+    Prismatic,
+    Fixed,
+}
+
+/// Where a joint's value comes from when the hand is placed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum JointValue {
+    /// Output `i` of the model's regression.
+    Output(usize),
+    /// A fixed pre-grasp value.
+    Constant(f64),
+    /// `ratio · value(joint) + offset`, where `joint` is an `output` or `constant` joint.
+    Follow { joint: usize, ratio: f64, offset: f64 },
+}
+
+// `{"follow": j, "ratio": r, "offset": o}` is a flat object, not `{"follow": {...}}`: serde's
+// externally tagged enums cannot say that, so `JointValue` goes through this shape on the wire.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JointValueWire {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    output: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    constant: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    follow: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    ratio: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    offset: Option<f64>,
+}
+
+/// A joint of the chain (URDF conventions).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointSpec {
+    pub name: String,
+    pub kind: JointKind,
+    pub parent: usize,
+    pub child: usize,
+    /// Child frame in the parent frame at value 0.
+    pub origin: [f64; 7],
+    #[serde(default = "default_axis")]
+    pub axis: [f64; 3],
+    #[serde(default)]
+    pub lower: f64,
+    #[serde(default)]
+    pub upper: f64,
+    #[serde(with = "joint_value_wire")]
+    pub value: JointValue,
+}
+
+fn default_axis() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
+}
+
+mod joint_value_wire {
+    use super::{JointValue, JointValueWire};
+    use serde::{de::Error, Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &JointValue, s: S) -> Result<S::Ok, S::Error> {
+        let mut w = JointValueWire {
+            output: None,
+            constant: None,
+            follow: None,
+            ratio: None,
+            offset: None,
+        };
+        match *v {
+            JointValue::Output(i) => w.output = Some(i),
+            JointValue::Constant(c) => w.constant = Some(c),
+            JointValue::Follow { joint, ratio, offset } => {
+                w.follow = Some(joint);
+                w.ratio = Some(ratio);
+                w.offset = Some(offset);
+            }
+        }
+        w.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<JointValue, D::Error> {
+        let w = JointValueWire::deserialize(d)?;
+        match (w.output, w.constant, w.follow) {
+            (Some(i), None, None) if w.ratio.is_none() && w.offset.is_none() => Ok(JointValue::Output(i)),
+            (None, Some(c), None) if w.ratio.is_none() && w.offset.is_none() => Ok(JointValue::Constant(c)),
+            (None, None, Some(joint)) => Ok(JointValue::Follow {
+                joint,
+                ratio: w.ratio.ok_or_else(|| D::Error::missing_field("ratio"))?,
+                offset: w.offset.unwrap_or(0.0),
+            }),
+            _ => Err(D::Error::custom(
+                "expected exactly one of {\"output\": i}, {\"constant\": v} or {\"follow\": j, \"ratio\": r, \"offset\": o}",
+            )),
+        }
+    }
+}
+
+/// A point on a link whose distance to the object is reported.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FingertipSpec {
+    pub name: String,
+    pub link: usize,
+    pub point: [f64; 3],
+}
+
+/// The object's collision shape: a union of convex hulls in the object frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectSpec {
+    pub name: String,
+    pub hulls: Vec<Vec<[f64; 3]>>,
+}
+
+fn err(field: impl Into<String>, reason: impl Into<String>) -> ModelError {
+    ModelError::Geometry {
+        field: field.into(),
+        reason: reason.into(),
+    }
+}
+
+fn finite(field: &str, v: &[f64]) -> Result<(), ModelError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(err(field, "contains NaN or infinity"))
+    }
+}
+
+/// Checks a pose's numbers and normalizes its quaternion in place.
+fn check_pose(field: &str, p: &mut [f64; 7]) -> Result<(), ModelError> {
+    finite(field, p)?;
+    let n = (p[3] * p[3] + p[4] * p[4] + p[5] * p[5] + p[6] * p[6]).sqrt();
+    if (n - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+        return Err(err(
+            field,
+            format!("quaternion has norm {n}, expected 1 (x, y, z, w)"),
+        ));
+    }
+    for q in &mut p[3..] {
+        *q /= n;
+    }
+    Ok(())
+}
+
+/// A hull needs four points that span a volume: parry's hull builder says whether they do.
+fn check_hull(field: &str, pts: &[[f64; 3]]) -> Result<(), ModelError> {
+    if pts.len() < 4 {
+        return Err(err(
+            field,
+            format!("a hull needs at least 4 points, found {}", pts.len()),
+        ));
+    }
+    for p in pts {
+        finite(field, p)?;
+    }
+    if crate::collision::convex_hull(pts).is_none() {
+        return Err(err(field, "the points are coplanar or degenerate (no volume)"));
+    }
+    Ok(())
+}
+
+impl GeometrySpec {
+    /// Parses the section from JSON text (not yet validated against a model: see
+    /// [`GmmModel::with_geometry`](crate::GmmModel::with_geometry)). Errors with
+    /// [`ModelError::Json`] naming the path of the malformed field.
+    pub fn from_json(text: &str) -> Result<Self, ModelError> {
+        let de = &mut serde_json::Deserializer::from_str(text);
+        serde_path_to_error::deserialize(de).map_err(|e| ModelError::Json {
+            field: format!("geometry.{}", e.path()),
+            message: e.inner().to_string(),
+        })
+    }
+
+    /// The section as JSON text.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// Validates the section against a model with `n_outputs` regressed joints and (if set) the
+    /// hand name of its metadata; normalizes quaternions and axes. Errors with
+    /// [`ModelError::Geometry`] naming the field.
+    pub fn validate(&mut self, n_outputs: usize, hand_name: Option<&str>) -> Result<(), ModelError> {
+        let h = &mut self.hand;
+        if let Some(name) = hand_name {
+            if name != h.name {
+                return Err(err(
+                    "geometry.hand.name",
+                    format!("is {:?} but the model's metadata says hand {:?}", h.name, name),
+                ));
+            }
+        }
+        check_pose("geometry.hand.root_in_palm", &mut h.root_in_palm)?;
+        let nl = h.links.len();
+        if nl == 0 {
+            return Err(err("geometry.hand.links", "needs at least the root link"));
+        }
+        for (i, l) in h.links.iter().enumerate() {
+            for (j, hull) in l.hulls.iter().enumerate() {
+                check_hull(&format!("geometry.hand.links[{i}].hulls[{j}]"), hull)?;
+            }
+        }
+        if h.joints.len() != nl - 1 {
+            return Err(err(
+                "geometry.hand.joints",
+                format!("{} links need {} joints, found {}", nl, nl - 1, h.joints.len()),
+            ));
+        }
+        // Topological order: a joint's parent is the root or an earlier joint's child.
+        let mut placed = vec![false; nl];
+        placed[0] = true;
+        let kinds: Vec<_> = h.joints.iter().map(|j| j.value).collect();
+        for (i, j) in h.joints.iter_mut().enumerate() {
+            let f = |s: &str| format!("geometry.hand.joints[{i}].{s}");
+            if j.parent >= nl || !placed[j.parent] {
+                return Err(err(
+                    f("parent"),
+                    format!("link {} is not the root or an earlier joint's child", j.parent),
+                ));
+            }
+            if j.child >= nl || placed[j.child] {
+                return Err(err(
+                    f("child"),
+                    format!("link {} is out of range or already placed", j.child),
+                ));
+            }
+            placed[j.child] = true;
+            check_pose(&f("origin"), &mut j.origin)?;
+            finite(&f("axis"), &j.axis)?;
+            finite(&f("lower"), &[j.lower, j.upper])?;
+            if j.kind != JointKind::Fixed {
+                let n = (j.axis[0] * j.axis[0] + j.axis[1] * j.axis[1] + j.axis[2] * j.axis[2]).sqrt();
+                if n < 1e-9 {
+                    return Err(err(f("axis"), "is zero"));
+                }
+                for a in &mut j.axis {
+                    *a /= n;
+                }
+                if j.lower > j.upper {
+                    return Err(err(f("lower"), format!("lower {} > upper {}", j.lower, j.upper)));
+                }
+            }
+            match j.value {
+                JointValue::Output(o) if o >= n_outputs => {
+                    return Err(err(
+                        f("value"),
+                        format!("output {o} but the model has {n_outputs} outputs"),
+                    ));
+                }
+                JointValue::Constant(c) if !c.is_finite() => {
+                    return Err(err(f("value"), "constant is not finite"))
+                }
+                JointValue::Follow { joint, ratio, offset } => {
+                    if joint >= kinds.len() || matches!(kinds[joint], JointValue::Follow { .. }) {
+                        return Err(err(
+                            f("value"),
+                            format!("follows joint {joint}, which is not an output or constant joint"),
+                        ));
+                    }
+                    finite(&f("value"), &[ratio, offset])?;
+                }
+                _ => {}
+            }
+        }
+        for (i, t) in h.fingertips.iter().enumerate() {
+            if t.link >= nl {
+                return Err(err(
+                    format!("geometry.hand.fingertips[{i}].link"),
+                    format!("no link {}", t.link),
+                ));
+            }
+            finite(&format!("geometry.hand.fingertips[{i}].point"), &t.point)?;
+        }
+        if self.object.hulls.is_empty() {
+            return Err(err("geometry.object.hulls", "needs at least one hull"));
+        }
+        for (j, hull) in self.object.hulls.iter().enumerate() {
+            check_hull(&format!("geometry.object.hulls[{j}]"), hull)?;
+        }
+        Ok(())
+    }
+}
