@@ -139,3 +139,36 @@ def test_load_rejects_bad_files(tmp_path):
         dst.writestr("epsilon.npy", buf.getvalue())
     with pytest.raises(DatasetError):
         GraspDataset.load(evil)
+
+
+def test_timings_live_beside_the_archive(tmp_path):
+    """Wall-clock extras go to a sidecar: the archive does not change when only they do."""
+    from graspgmm.dataset import timings_path
+
+    rng = np.random.default_rng(1)
+    recs = records(5, rng, extras=True)
+    for r in recs:
+        r.extras["iterations"] = 40.0
+    ds = GraspDataset.from_records(recs, META, 1, 8)
+    ds.save(tmp_path / "a.npz")
+    for r in recs:
+        r.extras["solve_time"] += 1.0  # another run: other timings, same grasps
+    GraspDataset.from_records(recs, META, 1, 8).save(tmp_path / "b.npz")
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    with np.load(tmp_path / "a.npz", allow_pickle=False) as z:
+        assert "extra_iterations" in z.files and "extra_solve_time" not in z.files
+    side = json.loads(timings_path(tmp_path / "a.npz").read_text())
+    assert timings_path(tmp_path / "a.npz").name == "a.timings.json"
+    assert side["summary"]["solve_time"]["n"] == 5
+    assert set(side["summary"]["solve_time"]) == {"n", "median", "p10", "p90", "max", "mean"}
+    back = GraspDataset.load(tmp_path / "a.npz")
+    np.testing.assert_array_equal(back.extras["solve_time"], ds.extras["solve_time"])
+    np.testing.assert_array_equal(back.extras["iterations"], ds.extras["iterations"])
+    # a sidecar that belongs to another file is ignored; without one, no timings
+    timings_path(tmp_path / "b.npz").write_text(json.dumps(dict(side, dataset_sha256="0" * 64)))
+    assert "solve_time" not in GraspDataset.load(tmp_path / "b.npz").extras
+    timings_path(tmp_path / "b.npz").unlink()
+    assert set(GraspDataset.load(tmp_path / "b.npz").extras) == {"iterations"}
+    # saving without timings removes a stale sidecar
+    GraspDataset.from_records(records(2, rng), META, 1, 8).save(tmp_path / "a.npz")
+    assert not timings_path(tmp_path / "a.npz").exists()

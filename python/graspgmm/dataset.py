@@ -7,6 +7,7 @@ metadata on construction, so a loaded dataset is always well-formed.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -16,7 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FORMAT_VERSION", "DatasetError", "GraspDataset", "GraspRecord"]
+__all__ = [
+    "FORMAT_VERSION",
+    "TIMING_EXTRAS",
+    "DatasetError",
+    "GraspDataset",
+    "GraspRecord",
+    "timings_path",
+]
 
 FORMAT_VERSION = 1
 _REQUIRED_META = ("format_version", "hand", "object", "scale", "seed", "output_joints")
@@ -31,6 +39,30 @@ _ARRAYS = (
     "quality_q",
 )
 _EXTRA_PREFIX = "extra_"
+#: Extras that measure the machine rather than the grasp (wall-clock and CPU seconds). They
+#: are kept in memory like any extra but saved beside the archive, in :func:`timings_path`,
+#: so that the archive itself is a function of the seed alone (byte-identical between runs).
+TIMING_EXTRAS = ("solve_time", "solve_cpu_time")
+
+
+def timings_path(path: str | os.PathLike) -> Path:
+    """The timing sidecar of a dataset file: ``name.npz`` -> ``name.timings.json``."""
+    path = Path(path)
+    return path.with_name(path.stem + ".timings.json")
+
+
+def _summary(t: np.ndarray) -> dict:
+    if not len(t):
+        return {"n": 0}
+    q = np.percentile(t, [10, 50, 90])
+    return {
+        "n": len(t),
+        "median": float(q[1]),
+        "p10": float(q[0]),
+        "p90": float(q[2]),
+        "max": float(t.max()),
+        "mean": float(t.mean()),
+    }
 
 
 class DatasetError(ValueError):
@@ -245,7 +277,10 @@ class GraspDataset:
         """
         path = Path(path)
         arrays = {name: getattr(self, name) for name in _ARRAYS}
-        arrays |= {_EXTRA_PREFIX + k: v for k, v in sorted(self.extras.items())}
+        timing = {k: v for k, v in sorted(self.extras.items()) if k in TIMING_EXTRAS}
+        arrays |= {
+            _EXTRA_PREFIX + k: v for k, v in sorted(self.extras.items()) if k not in TIMING_EXTRAS
+        }
         meta = json.dumps(self.metadata, sort_keys=True, allow_nan=False)
         arrays["metadata"] = np.array(meta)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -257,6 +292,19 @@ class GraspDataset:
                 info.compress_type = zipfile.ZIP_DEFLATED
                 info.external_attr = 0o644 << 16
                 zf.writestr(info, buf.getvalue())
+        side = timings_path(path)
+        if timing:
+            doc = {
+                "dataset": path.name,
+                "dataset_sha256": hashlib.sha256(tmp.read_bytes()).hexdigest(),
+                "summary": {k: _summary(v) for k, v in timing.items()},
+                "per_grasp": {k: v.tolist() for k, v in timing.items()},
+            }
+            stmp = side.with_name(f".{side.name}.{os.getpid()}.tmp")
+            stmp.write_text(json.dumps(doc, indent=1, allow_nan=False))
+            os.replace(stmp, side)
+        else:
+            side.unlink(missing_ok=True)
         os.replace(tmp, path)
 
     @classmethod
@@ -288,4 +336,24 @@ class GraspDataset:
         extras = {
             k[len(_EXTRA_PREFIX) :]: v for k, v in data.items() if k.startswith(_EXTRA_PREFIX)
         }
+        extras |= _load_timings(path, len(data["hand_pose"]))
         return cls(**{k: data[k] for k in _ARRAYS}, metadata=meta, extras=extras)
+
+
+def _load_timings(path: Path, n: int) -> dict[str, np.ndarray]:
+    """The timing extras of ``path`` from its sidecar, when it belongs to this very file.
+
+    A missing, unreadable or stale sidecar (its ``dataset_sha256`` is not the file's) gives
+    no timings: they are measurements, never needed to use the dataset.
+    """
+    side = timings_path(path)
+    if not side.is_file():
+        return {}
+    try:
+        doc = json.loads(side.read_text())
+        if doc.get("dataset_sha256") != hashlib.sha256(path.read_bytes()).hexdigest():
+            return {}
+        out = {k: np.asarray(v, dtype=float) for k, v in doc["per_grasp"].items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
+    return {k: v for k, v in out.items() if k in TIMING_EXTRAS and v.shape == (n,)}
