@@ -127,7 +127,45 @@ def test_runner_results_do_not_depend_on_workers(tmp_path):
     a = run(task, 4, tmp_path / "a.npz", 7, 1, chunk_size=2, progress=False)
     b = run(task, 4, tmp_path / "b.npz", 7, 2, chunk_size=2, progress=False)
     assert len(a) == len(b) and len(a) > 0
+    # the archives are byte-identical; only the timing sidecars differ
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    assert (tmp_path / "a.timings.json").is_file()
+    assert len(a.extras["solve_time"]) == len(a)
     np.testing.assert_array_equal(a.hand_pose, b.hand_pose)
     np.testing.assert_array_equal(a.joints, b.joints)
     np.testing.assert_array_equal(a.epsilon, b.epsilon)
     assert a.metadata["hand"] == "icub" and a.joints.shape[1] == 8
+
+
+def test_check_rejects_interpenetrating_fingers():
+    """The independent check asks PyBullet for finger-finger distances (not the palm's hull)."""
+    task = ICubOptimizationTask("cylinder")
+    x = np.zeros(33)
+    x[:3], x[3:7] = [0.5, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]  # far from the object
+    # thumb and index fingertips through each other (PyBullet: about 17 mm deep)
+    x[7:15] = [-0.523, 1.143, 0.544, 1.649, 1.086, 0.697, 0.544, 0.111]
+    check = task.verify(x)
+    assert check["finger_penetration"] > 0.01 and not check["ok"]
+    x[7:15] = task.hand.lower  # the open hand: no finger touches another
+    assert task.verify(x)["finger_penetration"] == 0.0
+
+
+def test_distinct_optima_count_symmetric_copies_once():
+    from scipy.spatial.transform import Rotation
+
+    from graspgmm.generation.optimization import distinct_optima
+
+    obj = cylinder()
+    rng = np.random.default_rng(0)
+    base = Rotation.from_rotvec(rng.normal(size=3))
+    p0 = np.array([0.06, 0.0, 0.02])
+    turns = Rotation.from_rotvec(np.outer(np.linspace(0, 2 * np.pi, 7)[:-1], [0, 0, 1]))
+    # six copies of one grasp about the axis, and a seventh copy upside down (half turn
+    # about x); an eighth grasp with other joints
+    rots = [t * base for t in turns] + [Rotation.from_rotvec([np.pi, 0, 0]) * base]
+    pos = [t.apply(p0) for t in turns] + [Rotation.from_rotvec([np.pi, 0, 0]).apply(p0)]
+    pose = np.array([np.r_[p, r.as_quat()] for p, r in zip(pos, rots, strict=True)])
+    joints = np.zeros((7, 8))
+    pose, joints = np.vstack([pose, pose[:1]]), np.vstack([joints, np.full((1, 8), 0.5)])
+    assert distinct_optima(pose, joints, obj).max() + 1 == 2
+    assert distinct_optima(pose, joints).max() + 1 == 8

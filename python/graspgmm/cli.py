@@ -60,6 +60,14 @@ def _generate_arguments(p: argparse.ArgumentParser) -> None:
         help="--hand icub: object mass in kg whose weight the grasp must hold (default 0.1)",
     )
     p.add_argument(
+        "--palm-cone-deg",
+        type=_positive_float,
+        default=None,
+        metavar="DEG",
+        help="--hand icub, not in the paper: keep the palm within DEG of its start's direction "
+        "from the object's centre, for more distinct optima at a higher solve time (default off)",
+    )
+    p.add_argument(
         "--out",
         required=True,
         type=Path,

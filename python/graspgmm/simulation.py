@@ -229,6 +229,13 @@ class Scene:
             jtype[j] = info[2]
         self._link_name = {v: k for k, v in self._link_index.items()}
         self._margin_offsets()
+        links = sorted(self._link_index.values())
+        self._self_pairs = [
+            (a, b)
+            for i, a in enumerate(links)
+            for b in links[i + 1 :]
+            if parent.get(b) != a and parent.get(a) != b
+        ]
         missing = [n for n in self.hand.joint_names if n not in joint_index]
         missing += [n for n in self.hand.contact_links if n not in self._link_index]
         missing += [n for f in self.hand.fingers for n in f.links if n not in self._link_index]
@@ -342,6 +349,36 @@ class Scene:
             if d <= distance:
                 n = np.asarray(c[7], dtype=float)
                 out.append((c[3], np.asarray(c[6], dtype=float) - ob * n, n, d))
+        return out
+
+    def self_distances(self, distance: float = 0.005) -> dict[tuple[str, str], float]:
+        """Signed distances between the hand's own links, margins added back (m).
+
+        Every pair of links that are not parent and child (those share a joint and touch
+        by construction) is asked once; pairs farther apart than ``distance`` are absent.
+
+        Parameters
+        ----------
+        distance : float
+            Largest true distance reported (m).
+
+        Returns
+        -------
+        dict
+            ``(link_a, link_b) -> distance`` (negative: the links interpenetrate).
+        """
+        cid, hid = self._cid, self.hand_id
+        off = self._offset[hid]
+        query = distance + 2 * max(off.values())
+        out: dict[tuple[str, str], float] = {}
+        for a, b in self._self_pairs:
+            best = np.inf
+            for c in pb.getClosestPoints(
+                hid, hid, query, linkIndexA=a, linkIndexB=b, physicsClientId=cid
+            ):
+                best = min(best, c[8] + off[a] + off[b])
+            if best <= distance:
+                out[(self._link_name[a], self._link_name[b])] = float(best)
         return out
 
     def _link_origin(self, link: int) -> np.ndarray:

@@ -22,8 +22,9 @@ Objective (eq. 1)
 
 ``G = F^(eps1/2)`` is the superquadric's homogeneous inside-outside function
 (:mod:`graspgmm.superquadric`). All derivatives are analytic (the superquadric's Hessian
-enters through the contact normals); the Hessian of the Lagrangian is approximated by
-IPOPT's L-BFGS.
+enters through the contact normals); the Hessian of the Lagrangian is a dense damped-BFGS
+estimate built from them (:meth:`GraspNLP.hessian`; IPOPT's L-BFGS with
+``NlpSettings(hessian="lbfgs")``).
 
 Friction cones are linearized as in the quality code (8-edge pyramids, ``mu``). The NLP
 imposes the cone of half-angle ``atan(mu cos(pi/8))``, the circle inscribed in the 8-edge
@@ -47,6 +48,7 @@ __all__ = [
     "GraspNLP",
     "IpoptMissingError",
     "NlpSettings",
+    "distinct_optima",
     "import_cyipopt",
     "initial_guess",
     "quat_to_matrix",
@@ -123,11 +125,19 @@ class NlpSettings:
     tol : float
         IPOPT ``tol``; ``constr_viol_tol`` is 1e-6 (metres on the surface constraints).
     acceptable_tol : float
-        IPOPT ``acceptable_tol`` (5 acceptable iterations stop the solve).
+        IPOPT ``acceptable_tol``.
+    acceptable_iter : int
+        IPOPT ``acceptable_iter``: this many acceptable iterations in a row stop the solve
+        (IPOPT's default 15; 2 cut the median solve time by about 10 % against 5 with as
+        many verified grasps on 30 cylinder starts).
     position_scale : float
         IPOPT variable scaling of the palm position (user scaling; 1 = none). 30 makes
         a 3 cm move one unit, like a radian of a joint or a newton; it cut the median
         iteration count by a third.
+    hessian : {"bfgs", "lbfgs"}
+        The Lagrangian Hessian IPOPT uses: ``"bfgs"``, a dense damped-BFGS estimate
+        updated here from the analytic gradients (:meth:`GraspNLP.hessian`), or
+        ``"lbfgs"``, IPOPT's own limited-memory approximation.
     ipopt_options : tuple of (str, value)
         Further IPOPT options.
     palm_cone_deg : float or None
@@ -157,8 +167,10 @@ class NlpSettings:
     position_scale: float = 30.0
     ipopt_options: tuple = ()
     palm_cone_deg: float | None = None
+    hessian: str = "bfgs"
     tol: float = 1e-5
     acceptable_tol: float = 1e-2
+    acceptable_iter: int = 2
 
     def to_dict(self) -> dict:
         """Settings as a JSON-ready dict."""
@@ -205,6 +217,9 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+_EYE3 = np.eye(3)
+
+
 def _skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrices of vectors (..., 3); shape (..., 3, 3)."""
     out = np.zeros((*v.shape, 3))
@@ -223,6 +238,7 @@ _TH = slice(7, 15)
 _F = slice(15, 24)
 _FI = slice(24, 33)
 N_VARS = 33
+_TRIL = np.tril_indices(N_VARS)
 
 
 class GraspNLP:
@@ -302,6 +318,12 @@ class GraspNLP:
                 self._pad_mask[j, idx] = True
         # output joints: URDF joint objects, for axes/origins
         self._out_joints = [tree.joint(n) for n in OUTPUT_JOINTS]
+        self._out_parent = np.array([tree.link_index[j.parent] for j in self._out_joints])
+        self._out_origin = np.array([j.origin for j in self._out_joints])
+        self._out_axis = np.array([j.axis for j in self._out_joints], dtype=float)
+        # sample points, then the three pads: one kinematics pass for both
+        self._all_link = np.r_[self._pt_link, self._pad_link]
+        self._all_local = np.vstack([self._pt_local, self._pad_local])
         self._r = obj.characteristic_radius
         self._mu_eff = s.mu * np.cos(np.pi / 8.0)
         self._cone_delta = 1e-3  # N
@@ -359,6 +381,8 @@ class GraspNLP:
         self._triples = (tr[:, 0], tr[:, 1], tr[:, 2], tr[:, 3].astype(bool))
         self._cache_key: bytes | None = None
         self._cache: dict = {}
+        self._bfgs = np.eye(N_VARS)
+        self._bfgs_prev, self._bfgs_scaled = None, False
 
     # ------------------------------------------------------------ bounds
     def bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -407,11 +431,57 @@ class GraspNLP:
         """Values (and with ``jac`` the derivatives) at ``x``, cached for the last ``x``.
 
         IPOPT evaluates constraints at every line-search trial point but derivatives only
-        at accepted points, so the value-only path is kept cheap.
+        at accepted points, so the value-only path is kept cheap, and a derivative request
+        at the last point reuses that point's value pass (kinematics, sample points, soft
+        minima) instead of starting over.
         """
         key = x.tobytes()
-        if key == self._cache_key and (self._cache["has_jac"] or not jac):
-            return self._cache
+        if key != self._cache_key:
+            self._cache = self._values(x)
+            self._cache_key = key
+        out = self._cache
+        if jac and not out["has_jac"]:
+            self._derivatives(out)
+        return out
+
+    def _force_block(self, st: dict, forces: np.ndarray, col: int, load: np.ndarray, want: bool):
+        """Normal forces (3), cones (3), wrench balance (6) and, with ``want``, their rows."""
+        nrm, xo_c = st["normals"], st["contacts"]
+        # normal components along the inward normal -n: fingers push, never pull
+        fn_out = np.einsum("ni,ni->n", forces, nrm)
+        fn = -fn_out
+        # second-order cone in homogeneous form, mu' fn - sqrt(|f_t|^2 + delta^2) >= 0,
+        # scaled like a force (the quadratic form mu'^2 fn^2 - |f_t|^2 is badly scaled
+        # for large forces); delta keeps it smooth at f_t = 0 and is conservative
+        ft2 = np.maximum(np.einsum("ni,ni->n", forces, forces) - fn**2, 0.0)
+        sq = np.sqrt(ft2 + self._cone_delta**2)
+        cone = self._mu_eff * fn - sq
+        fbal = forces.sum(axis=0) + load
+        tbal = (_cross(xo_c, forces).sum(axis=0) + _cross(self.obj.center_of_mass, load)) / self._r
+        values = np.concatenate([fn, cone, fbal, tbal])
+        if not want:
+            return values, None
+        gn, hg_c, dc = st["gn"], st["hg_c"], st["dc"]
+        # d (f . n) / d c = ((I - n n^T) f / |g|)^T H
+        proj = forces - fn_out[:, None] * nrm
+        dfn_dc = -np.einsum("ni,nij->nj", proj / gn[:, None], hg_c)
+        rows = np.zeros((12, N_VARS))
+        rows[:3] = np.einsum("nj,njv->nv", dfn_dc, dc)
+        for j in range(3):
+            rows[j, col + 3 * j : col + 3 * j + 3] -= nrm[j]
+        rows[3:6] = (self._mu_eff + fn / sq)[:, None] * rows[:3]
+        # d (c x f) = -[f]x dc + [c]x df
+        rows[9:12] = -np.einsum("nij,njv->iv", _skew(forces), dc) / self._r
+        skc = _skew(xo_c) / self._r
+        for j in range(3):
+            fs = slice(col + 3 * j, col + 3 * j + 3)
+            rows[3 + j, fs] -= forces[j] / sq[j]
+            rows[6:9, fs] = _EYE3
+            rows[9:12, fs] += skc[j]
+        return values, rows
+
+    def _values(self, x: np.ndarray) -> dict:
+        """The value pass of :meth:`_evaluate`, keeping what the derivatives need."""
         s = self.settings
         p, q, th = x[_P], x[_Q], x[_TH]
         f = x[_F].reshape(3, 3)
@@ -419,22 +489,18 @@ class GraspNLP:
         rq = quat_to_matrix(q)
         tf = self._tree.link_transforms(self.hand.full_joints(th))  # (L, 4, 4) root frame
         # joint axes and origins in the root (palm-link) frame
-        axes = np.empty((8, 3))
-        origins = np.empty((8, 3))
-        for k, j in enumerate(self._out_joints):
-            tj = tf[self._tree.link_index[j.parent]] @ j.origin
-            axes[k] = tj[:3, :3] @ j.axis
-            origins[k] = tj[:3, 3]
+        tj = tf[self._out_parent] @ self._out_origin
+        axes = np.einsum("kij,kj->ki", tj[:, :3, :3], self._out_axis)
+        origins = tj[:, :3, 3]
         a_rot = rq @ self._m_rot  # root frame -> object frame rotation
-
-        def points(link_idx: np.ndarray, local: np.ndarray):
-            t = tf[link_idx]
-            xr = np.einsum("nij,nj->ni", t[:, :3, :3], local) + t[:, :3, 3]  # root frame
-            y = xr @ self._m_rot.T + self._m_t  # palm frame
-            return xr, y, y @ rq.T + p  # root, palm, object frame
-
-        xr_s, y_s, xo_s = points(self._pt_link, self._pt_local)
-        xr_c, y_c, xo_c = points(self._pad_link, self._pad_local)
+        # sample points and pads together: root, palm and object frame
+        t = tf[self._all_link]
+        xr = np.einsum("nij,nj->ni", t[:, :3, :3], self._all_local) + t[:, :3, 3]
+        y = xr @ self._m_rot.T + self._m_t
+        xo = y @ rq.T + p
+        ns = self.n_samples
+        xr_s, y_s, xo_s = xr[:ns], y[:ns], xo[:ns]
+        xr_c, y_c, xo_c = xr[ns:], y[ns:], xo[ns:]
         g_pts, dg_pts = self.obj.radial(xo_s)
         # soft minimum per group: m - log(sum exp(-k (G - m))) / k, weights softmax(-k G)
         kk = self._pt_sharpness
@@ -452,55 +518,34 @@ class GraspNLP:
 
         gn = np.linalg.norm(dg_c, axis=1)
         nrm = dg_c / gn[:, None]
-        want = jac
-        if want:
-            drq = _quat_matrix_derivatives(q)
-            # d c_j / d vars (3, 3, n_vars): a_k x (c - o_k) for joints k in the chain
-            dc = np.zeros((3, 3, N_VARS))
-            dc[:, :, _P] = np.eye(3)
-            dc[:, :, _Q] = np.einsum("qij,nj->niq", drq, y_c)
-            dc[:, :, _TH] = np.einsum("ij,nkj->nik", a_rot, v)
-
-        def force_block(forces: np.ndarray, col: int, load: np.ndarray):
-            """Normal forces (3), cones (3), wrench balance (6) and their Jacobian rows."""
-            # normal components along the inward normal -n: fingers push, never pull
-            fn_out = np.einsum("ni,ni->n", forces, nrm)
-            fn = -fn_out
-            # second-order cone in homogeneous form, mu' fn - sqrt(|f_t|^2 + delta^2) >= 0,
-            # scaled like a force (the quadratic form mu'^2 fn^2 - |f_t|^2 is badly scaled
-            # for large forces); delta keeps it smooth at f_t = 0 and is conservative
-            ft2 = np.maximum(np.einsum("ni,ni->n", forces, forces) - fn**2, 0.0)
-            sq = np.sqrt(ft2 + self._cone_delta**2)
-            cone = self._mu_eff * fn - sq
-            fbal = forces.sum(axis=0) + load
-            tbal = (
-                _cross(xo_c, forces).sum(axis=0) + _cross(self.obj.center_of_mass, load)
-            ) / self._r
-            values = np.concatenate([fn, cone, fbal, tbal])
-            if not want:
-                return values, None
-            # d (f . n) / d c = ((I - n n^T) f / |g|)^T H
-            proj = forces - fn_out[:, None] * nrm
-            dfn_dc = -np.einsum("ni,nij->nj", proj / gn[:, None], hg_c)
-            rows = np.zeros((12, N_VARS))
-            for j in range(3):
-                fs = slice(col + 3 * j, col + 3 * j + 3)
-                rows[j] = dfn_dc[j] @ dc[j]
-                rows[j, fs] -= nrm[j]
-                rows[3 + j] = (self._mu_eff + fn[j] / sq[j]) * rows[j]
-                rows[3 + j, fs] -= forces[j] / sq[j]
-                rows[6:9, fs] = np.eye(3)
-                # d (c x f) = -[f]x dc + [c]x df
-                rows[9:12] += (-_skew(forces[j]) @ dc[j]) / self._r
-                rows[9:12, fs] += _skew(xo_c[j]) / self._r
-            return values, rows
-
+        st = {
+            "has_jac": False,
+            "x": x.copy(),
+            "contacts": xo_c,
+            "normals": nrm,
+            "tau": tau,
+            "gn": gn,
+            "hg_c": hg_c,
+            "dg_c": dg_c,
+            "dg_pts": dg_pts,
+            "e": e,
+            "ssum": ssum,
+            "xr_s": xr_s,
+            "y_s": y_s,
+            "xr_c": xr_c,
+            "y_c": y_c,
+            "axes": axes,
+            "origins": origins,
+            "a_rot": a_rot,
+            "v": v,
+            "av": av,
+        }
         # lift: forces f balance the gravity wrench (criterion 5)
-        lift, lift_rows = force_block(f, _F.start, self._gvec)
+        lift, _ = self._force_block(st, f, _F.start, self._gvec, False)
         # force closure (criterion 2): internal forces strictly inside the cones with zero
         # net wrench exist; for frictional point contacts with a full-rank grasp map this is
         # equivalent to force closure (Murray, Li & Sastry 1994, sec. 5.2)
-        internal, internal_rows = force_block(fint, _FI.start, np.zeros(3))
+        internal, _ = self._force_block(st, fint, _FI.start, np.zeros(3), False)
 
         cons = np.concatenate(
             [[q @ q - 1.0], g_c - 1.0 - s.contact_offset, lift, tau, internal, g_s]
@@ -511,63 +556,75 @@ class GraspNLP:
             dist = max(float(np.linalg.norm(rel)), 1e-9)
             cos_a = np.cos(np.deg2rad(s.palm_cone_deg))
             cons = np.r_[cons, self.start_direction @ rel - cos_a * dist]
-        obj = 0.5 * np.sum((tau / s.torque_ref) ** 2)
-        out = {
-            "has_jac": want,
-            "obj": obj,
-            "cons": cons,
-            "contacts": xo_c,
-            "normals": nrm,
-            "tau": tau,
-        }
-        if want:
-            # d tau / d q_i = sum_j f_j . dR_i M v_jk
-            mv = np.einsum("ij,nkj->nki", self._m_rot, v)  # M v in palm frame
-            dtau_dq = np.einsum("qab,nkb,na->kq", drq, mv, f)
-            # d tau_k / d theta_l over all (finger j, joint k, joint l) triples of a chain
-            tj, tk, tl, tprox = self._triples
-            c = xr_c[tj]
-            fr = f @ a_rot  # forces in the root frame, (3, 3)
-            ck = c - origins[tk]
-            dv_prox = _cross(_cross(axes[tl], axes[tk]), ck) + _cross(
-                axes[tk], _cross(axes[tl], ck)
-            )
-            dv_dist = _cross(axes[tk], _cross(axes[tl], c - origins[tl]))
-            dv = np.where(tprox[:, None], dv_prox, dv_dist)
-            dtau_dth = np.zeros((8, 8))
-            np.add.at(dtau_dth, (tk, tl), np.einsum("ni,ni->n", fr[tj], dv))
+            st.update(rel=rel, dist=dist, cos_a=cos_a)
+        st["obj"] = 0.5 * np.sum((tau / s.torque_ref) ** 2)
+        st["cons"] = cons
+        return st
 
-            jm = np.zeros((self.n_small, N_VARS))
-            jm[0, _Q] = 2.0 * q
-            jm[1:4] = np.einsum("ni,niv->nv", dg_c, dc)
-            jm[4:16] = lift_rows
-            jm[16:24, _Q] = dtau_dq
-            jm[16:24, _TH] = dtau_dth
-            for j in range(3):
-                jm[16:24, 15 + 3 * j : 18 + 3 * j] = av[j]
-            jm[24:36] = internal_rows
+    def _derivatives(self, st: dict) -> None:
+        """The derivative pass of :meth:`_evaluate`: adds ``jac`` and ``grad`` to ``st``."""
+        s = self.settings
+        x = st["x"]
+        q = x[_Q]
+        f = x[_F].reshape(3, 3)
+        fint = x[_FI].reshape(3, 3)
+        a_rot, v, av, y_c, xr_c = st["a_rot"], st["v"], st["av"], st["y_c"], st["xr_c"]
+        axes, origins, tau = st["axes"], st["origins"], st["tau"]
+        drq = _quat_matrix_derivatives(q)
+        # d c_j / d vars (3, 3, n_vars): a_k x (c - o_k) for joints k in the chain
+        dc = np.zeros((3, 3, N_VARS))
+        dc[:, :, _P] = _EYE3
+        dc[:, :, _Q] = np.einsum("qij,nj->niq", drq, y_c)
+        dc[:, :, _TH] = np.einsum("ij,nkj->nik", a_rot, v)
+        st["dc"] = dc
+        _, lift_rows = self._force_block(st, f, _F.start, self._gvec, True)
+        _, internal_rows = self._force_block(st, fint, _FI.start, np.zeros(3), True)
 
-            # Sample rows, summed over each group before any per-joint work:
-            # d/dp = sum w dG; d/dq_i = <dR_i, sum w dG y^T>;
-            # d/dtheta_k = a_k . (sum (x_r x g_r) - o_k x sum g_r), g_r = A^T w dG.
-            wdg = (e / ssum[self._group_of_point])[:, None] * dg_pts
-            js = np.zeros((self.n_groups, N_VARS))
-            js[:, _P] = np.add.reduceat(wdg, gs)
-            sy = np.add.reduceat((wdg[:, :, None] * y_s[:, None, :]).reshape(-1, 9), gs)
-            js[:, _Q] = sy @ drq.reshape(4, 9).T
-            gr = wdg @ a_rot
-            mg = np.add.reduceat(_cross(xr_s, gr), gs)
-            sg = np.add.reduceat(gr, gs)
-            js[:, _TH] = (
-                mg @ axes.T - np.einsum("ki,gki->gk", axes, _cross(origins[None], sg[:, None, :]))
-            ) * self._group_mask
-            out["jac"] = np.concatenate([jm[self._small_nz], js[self._sample_nz]])
-            if self._n_spread:
-                out["jac"] = np.r_[out["jac"], self.start_direction - cos_a * rel / dist]
-            out["grad"] = (tau / s.torque_ref**2) @ jm[16:24]
-        self._cache_key = key
-        self._cache = out
-        return out
+        # d tau / d q_i = sum_j f_j . dR_i M v_jk
+        mv = np.einsum("ij,nkj->nki", self._m_rot, v)  # M v in palm frame
+        dtau_dq = np.einsum("qab,nkb,na->kq", drq, mv, f)
+        # d tau_k / d theta_l over all (finger j, joint k, joint l) triples of a chain
+        tj, tk, tl, tprox = self._triples
+        c = xr_c[tj]
+        fr = f @ a_rot  # forces in the root frame, (3, 3)
+        ck = c - origins[tk]
+        dv_prox = _cross(_cross(axes[tl], axes[tk]), ck) + _cross(axes[tk], _cross(axes[tl], ck))
+        dv_dist = _cross(axes[tk], _cross(axes[tl], c - origins[tl]))
+        dv = np.where(tprox[:, None], dv_prox, dv_dist)
+        dtau_dth = np.zeros((8, 8))
+        np.add.at(dtau_dth, (tk, tl), np.einsum("ni,ni->n", fr[tj], dv))
+
+        jm = np.zeros((self.n_small, N_VARS))
+        jm[0, _Q] = 2.0 * q
+        jm[1:4] = np.einsum("ni,niv->nv", st["dg_c"], dc)
+        jm[4:16] = lift_rows
+        jm[16:24, _Q] = dtau_dq
+        jm[16:24, _TH] = dtau_dth
+        jm[16:24, _F] = av.transpose(1, 0, 2).reshape(8, 9)
+        jm[24:36] = internal_rows
+
+        # Sample rows, summed over each group before any per-joint work:
+        # d/dp = sum w dG; d/dq_i = <dR_i, sum w dG y^T>;
+        # d/dtheta_k = a_k . (sum (x_r x g_r) - o_k x sum g_r), g_r = A^T w dG.
+        gs = self._group_starts
+        wdg = (st["e"] / st["ssum"][self._group_of_point])[:, None] * st["dg_pts"]
+        js = np.zeros((self.n_groups, N_VARS))
+        js[:, _P] = np.add.reduceat(wdg, gs)
+        sy = np.add.reduceat((wdg[:, :, None] * st["y_s"][:, None, :]).reshape(-1, 9), gs)
+        js[:, _Q] = sy @ drq.reshape(4, 9).T
+        gr = wdg @ a_rot
+        mg = np.add.reduceat(_cross(st["xr_s"], gr), gs)
+        sg = np.add.reduceat(gr, gs)
+        js[:, _TH] = (
+            mg @ axes.T - np.einsum("ki,gki->gk", axes, _cross(origins[None], sg[:, None, :]))
+        ) * self._group_mask
+        st["jac"] = np.concatenate([jm[self._small_nz], js[self._sample_nz]])
+        if self._n_spread:
+            st["jac"] = np.r_[
+                st["jac"], self.start_direction - st["cos_a"] * st["rel"] / st["dist"]
+            ]
+        st["grad"] = (tau / s.torque_ref**2) @ jm[16:24]
+        st["has_jac"] = True
 
     # cyipopt interface
     def objective(self, x: np.ndarray) -> float:
@@ -590,6 +647,48 @@ class GraspNLP:
         """IPOPT's per-iteration callback: records the iteration count."""
         self._iterations = int(iter_count)
         return True
+
+    def hessianstructure(self) -> tuple[np.ndarray, np.ndarray]:
+        """Row and column indices of the Hessian's lower triangle (dense, for BFGS)."""
+        return _TRIL
+
+    def hessian(self, x: np.ndarray, lagrange: np.ndarray, obj_factor: float) -> np.ndarray:
+        """The Lagrangian Hessian's dense damped-BFGS estimate, lower triangle.
+
+        ``settings.hessian == "bfgs"``: each call at a new point updates the estimate with
+        the step and the change of the Lagrangian's gradient (analytic, with the current
+        multipliers at both points), with Powell's damping so that it stays positive
+        definite. IPOPT then factors one augmented system per iteration, where its own
+        limited-memory update needs a dozen extra solves.
+        """
+        ev = self._evaluate(np.asarray(x, dtype=float))
+        lam = np.asarray(lagrange, dtype=float)
+        prev = self._bfgs_prev
+        if prev is not None:
+            step = x - prev[0]
+            if np.any(step != 0.0):
+                jl = np.bincount(
+                    self._jac_cols, (ev["jac"] - prev[2]) * lam[self._jac_rows], N_VARS
+                )
+                y = obj_factor * (ev["grad"] - prev[1]) + jl
+                b = self._bfgs
+                bs = b @ step
+                sbs = float(step @ bs)
+                sy = float(step @ y)
+                if sbs > 0.0:
+                    if not self._bfgs_scaled and sy > 0.0:
+                        # first pair: scale the initial matrix (Nocedal & Wright, 6.20)
+                        b *= (y @ y) / sy / np.mean(np.diag(b))
+                        bs, sbs = b @ step, float(step @ b @ step)
+                        self._bfgs_scaled = True
+                    if sy < 0.2 * sbs:  # Powell's damping
+                        theta = 0.8 * sbs / (sbs - sy)
+                        y = theta * y + (1.0 - theta) * bs
+                        sy = float(step @ y)
+                    if sy > 1e-12 * sbs:
+                        b += np.outer(y, y) / sy - np.outer(bs, bs) / sbs
+        self._bfgs_prev = (np.array(x, dtype=float), ev["grad"].copy(), ev["jac"].copy())
+        return self._bfgs[_TRIL]
 
     def jacobianstructure(self) -> tuple[np.ndarray, np.ndarray]:
         """Row and column indices of the Jacobian's nonzeros."""
@@ -651,7 +750,14 @@ class GraspNLP:
         problem = cyipopt.Problem(
             n=N_VARS, m=self.n_cons, problem_obj=self, lb=lb, ub=ub, cl=cl, cu=cu
         )
-        problem.add_option("hessian_approximation", "limited-memory")
+        if s.hessian == "bfgs":
+            problem.add_option("hessian_approximation", "exact")
+            scale = np.ones(N_VARS)
+            scale[_P] = s.position_scale
+            self._bfgs = np.diag(scale**2)
+            self._bfgs_prev, self._bfgs_scaled = None, False
+        else:
+            problem.add_option("hessian_approximation", "limited-memory")
         problem.add_option("print_level", int(print_level))
         problem.add_option("sb", "yes")
         problem.add_option("max_iter", int(s.max_iter))
@@ -664,7 +770,7 @@ class GraspNLP:
         problem.add_option("acceptable_constr_viol_tol", 1e-6)
         problem.add_option("acceptable_dual_inf_tol", 1e10)
         problem.add_option("acceptable_compl_inf_tol", 1e-4)
-        problem.add_option("acceptable_iter", 5)
+        problem.add_option("acceptable_iter", int(s.acceptable_iter))
         problem.add_option("mu_strategy", "adaptive")
         if s.position_scale != 1.0:
             xs = np.ones(N_VARS)
@@ -734,6 +840,96 @@ def initial_guess(
     return np.concatenate([pos, quat, theta, forces, internal])
 
 
+def _canonical_under_symmetry(
+    hand_pose: np.ndarray, obj: Superquadric
+) -> tuple[np.ndarray, np.ndarray]:
+    """Palm positions (N, 3) and rotations (N, 3, 3) moved by the object's own rotations.
+
+    A superquadric is symmetric under half turns about its three axes; with ``a1 == a2``
+    and ``eps2 == 1`` (round section) also under any turn about z. Each grasp is replaced
+    by its image with the palm position at azimuth 0 (round) or with ``x, y >= 0``, and
+    (round) ``z >= 0``, so that symmetric copies of one grasp coincide. Reflections are not
+    used: the hand is chiral.
+    """
+    from scipy.spatial.transform import Rotation
+
+    pos = np.array(hand_pose[:, :3], dtype=float) - obj.center_of_mass
+    rot = Rotation.from_quat(hand_pose[:, 3:]).as_matrix()
+    n = len(pos)
+    g = np.tile(np.eye(3), (n, 1, 1))
+    if np.isclose(obj.a1, obj.a2) and np.isclose(obj.eps2, 1.0):
+        az = np.arctan2(pos[:, 1], pos[:, 0])
+        g = Rotation.from_rotvec(np.outer(-az, [0.0, 0.0, 1.0])).as_matrix()
+        flip = (g @ pos[:, :, None])[:, 2, 0] < 0
+        g[flip] = np.diag([1.0, -1.0, -1.0]) @ g[flip]  # half turn about x
+    else:
+        x_neg, y_neg = pos[:, 0] < 0, pos[:, 1] < 0
+        g[x_neg & y_neg] = np.diag([-1.0, -1.0, 1.0])  # half turn about z
+        g[x_neg & ~y_neg] = np.diag([-1.0, 1.0, -1.0])  # about y
+        g[~x_neg & y_neg] = np.diag([1.0, -1.0, -1.0])  # about x
+    return (g @ pos[:, :, None])[:, :, 0], g @ rot
+
+
+def distinct_optima(
+    hand_pose: np.ndarray,
+    joints: np.ndarray,
+    obj: Superquadric | None = None,
+    *,
+    position_tol: float = 0.01,
+    angle_tol_deg: float = 15.0,
+    joint_tol: float = 0.1,
+) -> np.ndarray:
+    """Cluster grasps into distinct optima by pose and joint distance.
+
+    Greedy leader clustering in input order: a grasp joins the first cluster whose leader
+    is within ``position_tol`` (m) in palm position, ``angle_tol_deg`` in palm rotation and
+    ``joint_tol`` (rad) in every joint, else it leads a new cluster. With ``obj`` the poses
+    are first moved by the object's symmetries (:func:`_canonical_under_symmetry`), so that
+    copies of one grasp about a cylinder's axis count once.
+
+    Parameters
+    ----------
+    hand_pose : ndarray, shape (N, 7)
+    joints : ndarray, shape (N, n_out)
+    obj : Superquadric, optional
+    position_tol, angle_tol_deg, joint_tol : float
+
+    Returns
+    -------
+    ndarray of int, shape (N,)
+        Cluster label of each grasp; ``labels.max() + 1`` distinct optima.
+    """
+    from scipy.spatial.transform import Rotation
+
+    hand_pose = np.asarray(hand_pose, dtype=float)
+    joints = np.asarray(joints, dtype=float)
+    if obj is None:
+        pos = hand_pose[:, :3]
+        rot = Rotation.from_quat(hand_pose[:, 3:]).as_matrix()
+    else:
+        pos, rot = _canonical_under_symmetry(hand_pose, obj)
+    cos_tol = np.cos(np.deg2rad(angle_tol_deg))
+    labels = np.full(len(pos), -1)
+    leaders: list[int] = []
+    for i in range(len(pos)):
+        if leaders:
+            li = np.array(leaders)
+            # cos of the relative rotation angle: (trace(Ra^T Rb) - 1) / 2
+            cos_ang = (np.einsum("kij,ij->k", rot[li], rot[i]) - 1.0) / 2.0
+            near = (
+                (np.linalg.norm(pos[li] - pos[i], axis=1) <= position_tol)
+                & (cos_ang >= cos_tol)
+                & (np.abs(joints[li] - joints[i]).max(axis=1) <= joint_tol)
+            )
+            hit = np.flatnonzero(near)
+            if len(hit):
+                labels[i] = labels[li[hit[0]]]
+                continue
+        labels[i] = len(leaders)
+        leaders.append(i)
+    return labels
+
+
 def _matrix_to_quat(r: np.ndarray) -> np.ndarray:
     """Quaternion (x, y, z, w) with ``w >= 0`` of a rotation matrix (3, 3)."""
     from scipy.spatial.transform import Rotation
@@ -780,10 +976,18 @@ class CheckLimits:
         Deepest allowed hand-object penetration (m).
     max_fingertip_gap : float
         Largest allowed distance of each fingertip from the surface (m).
+    max_finger_penetration : float
+        Deepest allowed interpenetration of two finger links (m), by PyBullet's
+        ``getClosestPoints`` between the hand's own links. Parent-child pairs are not
+        asked (they share a joint), nor pairs with the palm: PyBullet collides the URDF's
+        concave palm mesh as its convex hull, which covers the finger roots (the palm's
+        hull overlapped the index medial link by 2-3 mm in every grasp checked, and at
+        mid-range joints).
     """
 
     max_penetration: float = 0.001
     max_fingertip_gap: float = 0.002
+    max_finger_penetration: float = 0.001
 
 
 class ICubOptimizationTask:
@@ -887,6 +1091,7 @@ class ICubOptimizationTask:
         -------
         dict
             ``ok`` (bool), ``penetration`` (m, >= 0), ``fingertip_gaps`` (3,) m,
+            ``finger_penetration`` (m, >= 0, deepest finger-finger interpenetration),
             ``points`` and ``normals`` (3, 3; normals into the object), ``epsilon``, ``pose``
             (7,) and ``joint_angles`` (11,).
         """
@@ -919,8 +1124,14 @@ class ICubOptimizationTask:
             points.append(best[1])
         points = np.array(points)
         gaps = np.array(gaps)
-        ok_geom = penetration <= self.limits.max_penetration and np.all(
-            gaps <= self.limits.max_fingertip_gap
+        # finger-finger interpenetration (not parent-child, not with the palm's hull)
+        palm = scene._link_name[-1]
+        own = [d for pair, d in scene.self_distances(0.002).items() if palm not in pair]
+        finger_pen = max(0.0, -min(own)) if own else 0.0
+        ok_geom = (
+            penetration <= self.limits.max_penetration
+            and np.all(gaps <= self.limits.max_fingertip_gap)
+            and finger_pen <= self.limits.max_finger_penetration
         )
         eps = 0.0
         normals = np.full((3, 3), np.nan)
@@ -938,6 +1149,7 @@ class ICubOptimizationTask:
             "ok": bool(ok_geom and eps > 0.0),
             "penetration": penetration,
             "fingertip_gaps": gaps,
+            "finger_penetration": finger_pen,
             "points": points,
             "normals": normals,
             "epsilon": eps,
@@ -968,6 +1180,7 @@ class ICubOptimizationTask:
             "objective": res["objective"],
             "ipopt_status": float(res["status"]),
             "penetration": check["penetration"],
+            "finger_penetration": check["finger_penetration"],
             # a fingertip beyond the 1 cm query range is recorded at that range
             "max_fingertip_gap": float(min(np.max(check["fingertip_gaps"]), 0.01)),
         }
@@ -996,7 +1209,7 @@ def generate_icub(args) -> int:
     args : argparse.Namespace
         With ``object`` (``cylinder``, ``cuboid`` or ``sq:a1,a2,a3,eps1,eps2``),
         ``candidates`` (the starts), ``out``, ``seed``, ``workers``, ``mass``,
-        ``chunk_size``, ``no_progress`` and optionally ``mu``.
+        ``chunk_size``, ``no_progress`` and optionally ``mu`` and ``palm_cone_deg``.
 
     Returns
     -------
@@ -1012,8 +1225,12 @@ def generate_icub(args) -> int:
     except IpoptMissingError as exc:
         print(f"graspgmm generate: error: {exc}", file=sys.stderr)
         return 3
-    mu = getattr(args, "mu", None)
-    settings = NlpSettings() if mu is None else NlpSettings(mu=float(mu))
+    kw = {}
+    if getattr(args, "mu", None) is not None:
+        kw["mu"] = float(args.mu)
+    if getattr(args, "palm_cone_deg", None) is not None:
+        kw["palm_cone_deg"] = float(args.palm_cone_deg)
+    settings = NlpSettings(**kw)
     task = ICubOptimizationTask(args.object, mass=getattr(args, "mass", 0.1), settings=settings)
     ds = run(
         task,
