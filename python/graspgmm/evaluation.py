@@ -789,6 +789,9 @@ def evaluate(
     model=None,
     lift_queries: int = 0,
     lift_mass: float = DEFAULT_LIFT_MASS,
+    check_geometry: bool = True,
+    max_attempts: int = 4,
+    backoff_steps: int = 0,
 ) -> dict:
     """Evaluate a grasp model against the nearest-training-grasp baseline.
 
@@ -815,6 +818,13 @@ def evaluate(
         ``lift_queries`` queries (0: none, ``lift_rate`` is null).
     lift_mass : float
         Object mass (kg) for the lift test.
+    check_geometry : bool
+        Plan with the core's geometry check and bounded fallback (issue 7). A model file
+        without a geometry section gets one from its dataset's hand and object
+        (:func:`graspgmm.geometry.geometry_for_metadata`). ``False``: the paper's open-loop plan.
+    max_attempts, backoff_steps : int
+        The fallback's tries per query and back-off repairs per try (see
+        :class:`graspgmm.Planner`).
 
     Returns
     -------
@@ -857,7 +867,29 @@ def evaluate(
             f"{ds.metadata.get('hand')!r}"
         )
     noise = object_noise(queries, seed, noise_pos, noise_rot_deg)
-    planner = graspgmm.Planner(model, sigma=float(sigma))
+    if check_geometry and model.geometry is None:
+        from graspgmm.geometry import geometry_for_metadata
+
+        try:
+            model = model.with_geometry(geometry_for_metadata(ds.metadata))
+        except (graspgmm.GraspGmmError, ValueError) as exc:
+            raise EvaluationError(
+                f"cannot attach the hand and object geometry for the check: {exc} "
+                "(evaluate with --no-check to skip it)"
+            ) from None
+    for name, v, hi in (("max_attempts", max_attempts, 16), ("backoff_steps", backoff_steps, 8)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or not 0 <= v <= hi:
+            raise EvaluationError(f"{name} must be an integer in 0..{hi}, got {v!r}")
+    if max_attempts < 1:
+        raise EvaluationError("max_attempts must be at least 1")
+    planner = graspgmm.Planner(
+        model,
+        sigma=float(sigma),
+        check_geometry=bool(check_geometry),
+        max_attempts=int(max_attempts),
+        max_penetration=float(max_penetration),
+        backoff_steps=int(backoff_steps),
+    )
     if isinstance(lift_queries, bool) or not isinstance(lift_queries, int | np.integer):
         raise EvaluationError(f"lift_queries must be an integer >= 0, got {lift_queries!r}")
     if lift_queries < 0 or not (np.isfinite(lift_mass) and lift_mass > 0):
@@ -883,6 +915,7 @@ def evaluate(
         a = time.perf_counter_ns()
         planner.plan(q_poses[k], ident)
         plan_ns[k] = time.perf_counter_ns() - a
+    core_ns = np.asarray(planner.time_plans(q_poses, ident), dtype=float)
 
     base = NearestGraspBaseline(model, ds.hand_pose, ds.joints)
     b_idx = base.query(q_poses)
@@ -951,6 +984,14 @@ def evaluate(
         "quality_train_mean": float(np.mean(ds.epsilon)),
         "quality_result_mean": float(np.mean(plan_nom[ok, col["epsilon"]])) if ok.any() else None,
         "plan_time_us": timing_stats(plan_ns),
+        "plan_time_core_us": timing_stats(core_ns),
+        "check_geometry": bool(planner.checks_geometry),
+        "max_attempts": int(max_attempts),
+        "backoff_steps": int(backoff_steps),
+        "planner_collision_free_rate": rate(np.asarray(batch.collision_free))
+        if batch.checked
+        else None,
+        "fallback_rate": rate(np.asarray(batch.attempts) > 1) if batch.checked else None,
         "robust_success_rate": rate(success(plan_rob)),
         "robust_force_closure_rate": rate(plan_rob[:, col["force_closure"]] > 0),
         "robust_collision_free_rate": rate(plan_rob[:, col["collision_free"]] > 0),
@@ -1012,6 +1053,9 @@ def evaluate(
         "projected": np.asarray(batch.projected),
         "mahalanobis": np.asarray(batch.mahalanobis),
         "plan_time_us": plan_ns / 1e3,
+        "plan_time_core_us": core_ns / 1e3,
+        "plan_clearance": np.asarray(batch.clearance),
+        "plan_attempts": np.asarray(batch.attempts),
         "plan": plan_nom,
         "plan_robust": plan_rob,
         "baseline_index": b_idx,
@@ -1162,7 +1206,23 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
         f"{t['mean']:.1f} | {t['var']:.1f} |",
         "",
         "The paper's times (ms, variance in ms²) are converted to µs and µs². Ours are single "
-        "`Planner.plan` calls measured through Python, call overhead included.",
+        "`Planner.plan` calls measured through Python, call overhead included"
+        + (
+            f"; in the Rust core alone (`Planner.time_plans`) the mean is "
+            f"{s['plan_time_core_us']['mean']:.2f} µs (variance "
+            f"{s['plan_time_core_us']['var']:.2f} µs², p99 {s['plan_time_core_us']['p99']:.2f} µs)."
+            if s.get("plan_time_core_us")
+            else "."
+        ),
+        "",
+        (
+            f"Geometry check on (issue 7): up to {s['max_attempts']} tries per query, "
+            f"{s['backoff_steps']} back-off step(s) per try; the planner judged "
+            f"{_pct(s['planner_collision_free_rate'])} of its placements collision-free and fell "
+            f"back on {_pct(s['fallback_rate'])} of the queries."
+            if s.get("check_geometry")
+            else "Geometry check off: the paper's open-loop plan."
+        ),
         "",
         "## Planner against the nearest training grasp",
         "",
@@ -1307,6 +1367,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="KG",
         help=f"object mass for the lift test (default {DEFAULT_LIFT_MASS})",
     )
+    p.add_argument(
+        "--no-check",
+        action="store_true",
+        help="plan without the geometry check and fallback (the paper's open-loop plan)",
+    )
+    p.add_argument(
+        "--max-attempts",
+        type=positive_int,
+        default=4,
+        metavar="M",
+        help="tries per query when the planned placement collides (default 4, at most 16)",
+    )
+    p.add_argument(
+        "--backoff-steps",
+        type=nonneg_int,
+        default=0,
+        metavar="B",
+        help="back-off repairs along the approach axis per try (default 0, at most 8)",
+    )
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help="write the report")
     p.add_argument(
         "--renders", type=nonneg_int, default=4, help="queries rendered with --out (default 4)"
@@ -1359,6 +1438,9 @@ def _run(args: argparse.Namespace) -> str:
         progress=not args.no_progress,
         lift_queries=args.lift_queries,
         lift_mass=args.lift_mass,
+        check_geometry=not args.no_check,
+        max_attempts=args.max_attempts,
+        backoff_steps=args.backoff_steps,
     )
     s = res["summary"]
     if args.out is not None:

@@ -64,25 +64,141 @@ fn pose_from_array(p: &[f64; 7]) -> Pose {
     )
 }
 
+/// A convex hull whose support function climbs the vertex graph instead of scanning every vertex.
+///
+/// parry's `ConvexPolyhedron` scans all `n` points per support call, and GJK and EPA make tens of
+/// calls per pair: for hulls of 100–160 points that dominated the check. On a convex polytope a
+/// vertex that no neighbour beats along `dir` is the global maximum of `p · dir` (the simplex
+/// method's argument), so climbing from a good start visits a handful of vertices. Each step
+/// strictly increases `p · dir`, so the climb ends after at most `n` steps.
+#[derive(Debug, Clone)]
+struct ClimbingHull {
+    points: Vec<Vector>,
+    /// Neighbours of vertex `i`: `neighbours[offsets[i]..offsets[i + 1]]`.
+    offsets: Vec<u32>,
+    neighbours: Vec<u32>,
+    /// Start vertices: the extreme points along ±x, ±y, ±z (index `2 · axis + (sign < 0)`).
+    starts: [u32; 6],
+}
+
+/// Below this many points a plain scan is as fast as climbing.
+const SCAN_BELOW: usize = 16;
+
+impl ClimbingHull {
+    fn new(hull: &ConvexPolyhedron) -> Self {
+        let points = hull.points().to_vec();
+        let n = points.len();
+        let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for e in hull.edges() {
+            let [a, b] = e.vertices;
+            if (a as usize) < n && (b as usize) < n && a != b {
+                adj[a as usize].push(b);
+                adj[b as usize].push(a);
+            }
+        }
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut neighbours = Vec::new();
+        offsets.push(0);
+        for mut a in adj {
+            a.sort_unstable();
+            a.dedup();
+            neighbours.extend_from_slice(&a);
+            offsets.push(neighbours.len() as u32);
+        }
+        let scan = |dir: Vector| {
+            (0..n)
+                .max_by(|&i, &j| points[i].dot(dir).total_cmp(&points[j].dot(dir)))
+                .unwrap_or(0) as u32
+        };
+        let starts = [
+            scan(Vector::X),
+            scan(-Vector::X),
+            scan(Vector::Y),
+            scan(-Vector::Y),
+            scan(Vector::Z),
+            scan(-Vector::Z),
+        ];
+        Self {
+            points,
+            offsets,
+            neighbours,
+            starts,
+        }
+    }
+}
+
+impl SupportMap for ClimbingHull {
+    #[inline]
+    fn local_support_point(&self, dir: Vector) -> Vector {
+        let pts = &self.points;
+        if pts.len() < SCAN_BELOW {
+            let mut best = pts[0];
+            let mut best_d = best.dot(dir);
+            for &p in &pts[1..] {
+                let d = p.dot(dir);
+                if d > best_d {
+                    best = p;
+                    best_d = d;
+                }
+            }
+            return best;
+        }
+        let a = dir.abs();
+        let axis = if a.x >= a.y && a.x >= a.z {
+            0
+        } else if a.y >= a.z {
+            1
+        } else {
+            2
+        };
+        let mut best = self.starts[2 * axis + (dir[axis] < 0.0) as usize] as usize;
+        let mut best_d = pts[best].dot(dir);
+        loop {
+            let mut next = best;
+            let (lo, hi) = (self.offsets[best] as usize, self.offsets[best + 1] as usize);
+            for &nb in &self.neighbours[lo..hi] {
+                let d = pts[nb as usize].dot(dir);
+                if d > best_d {
+                    best_d = d;
+                    next = nb as usize;
+                }
+            }
+            if next == best {
+                return pts[best];
+            }
+            best = next;
+        }
+    }
+}
+
 /// A convex hull and its axis-aligned box in its own frame.
 #[derive(Debug, Clone)]
 struct Hull {
-    shape: ConvexPolyhedron,
+    shape: ClimbingHull,
     center: Vector,
     half: Vector,
+    /// Radius of the ball about `center` that holds the hull.
+    radius: f64,
 }
 
 impl Hull {
     fn new(field: &str, pts: &[[f64; 3]]) -> Result<Self, ModelError> {
-        let shape = convex_hull(pts).ok_or_else(|| ModelError::Geometry {
+        let hull = convex_hull(pts).ok_or_else(|| ModelError::Geometry {
             field: field.into(),
             reason: "the points are coplanar or degenerate (no volume)".into(),
         })?;
-        let aabb = shape.local_aabb();
+        let aabb = hull.local_aabb();
+        let center = aabb.center();
+        let radius = hull
+            .points()
+            .iter()
+            .map(|p| (*p - center).length())
+            .fold(0.0, f64::max);
         Ok(Self {
-            center: aabb.center(),
+            center,
             half: aabb.half_extents(),
-            shape,
+            radius,
+            shape: ClimbingHull::new(&hull),
         })
     }
 }
@@ -170,7 +286,15 @@ impl CheckWorkspace {
         let ball = Ball::new(1.0);
         for offset in [0.0, 0.3, 1.0, 1.7] {
             let pos12 = Pose::from_translation(Vector::new(offset, 0.1 * offset, 0.0));
-            let _ = signed_distance(&pos12, &ball, &ball, 1.0, &mut self.simplex, &mut self.epa);
+            let _ = signed_distance(
+                &pos12,
+                &ball,
+                &ball,
+                1.0,
+                pos12.translation,
+                &mut self.simplex,
+                &mut self.epa,
+            );
         }
     }
 
@@ -204,10 +328,11 @@ fn signed_distance<G1: SupportMap + ?Sized, G2: SupportMap + ?Sized>(
     g1: &G1,
     g2: &G2,
     max_dist: f64,
+    init_dir: Vector,
     simplex: &mut VoronoiSimplex,
     epa: &mut EPA,
 ) -> Option<f64> {
-    let dir = pos12.translation.try_normalize().unwrap_or(Vector::X);
+    let dir = init_dir.try_normalize().unwrap_or(Vector::X);
     simplex.reset(CsoPoint::from_shapes(pos12, g1, g2, dir));
     match gjk::closest_points(pos12, g1, g2, max_dist, true, simplex) {
         GJKResult::ClosestPoints(p1, p2, n) => Some((p2 - p1).dot(n)),
@@ -358,9 +483,13 @@ impl HandObjectGeometry {
     }
 
     /// Smallest signed distance between any link hull and the object at the link poses in `ws`
-    /// (from [`link_poses`](Self::link_poses)): negative is the deepest penetration, and values
-    /// beyond `horizon` are reported as `horizon`.
-    pub fn clearance_at_links(&self, horizon: f64, ws: &mut CheckWorkspace) -> f64 {
+    /// (from [`link_poses`](Self::link_poses)), capped above at `horizon`.
+    ///
+    /// While no pair penetrates deeper than `tolerance`, the result is the exact minimum. The scan
+    /// stops at the first pair that does (the placement collides either way) and returns that
+    /// pair's depth: then the hand penetrates *at least* this deep. This bounds the cost of
+    /// colliding placements, which the fallback meets most.
+    pub fn clearance_at_links(&self, horizon: f64, tolerance: f64, ws: &mut CheckWorkspace) -> f64 {
         let CheckWorkspace {
             links, simplex, epa, ..
         } = ws;
@@ -377,11 +506,18 @@ impl HandObjectGeometry {
             }
             let pos12 = pose.inverse();
             for o in &self.object {
-                if !boxes_near(c, h, o.center, o.half, best) {
+                if !boxes_near(c, h, o.center, o.half, best)
+                    || (c - o.center).length() - hull.radius - o.radius > best
+                {
                     continue;
                 }
-                if let Some(d) = signed_distance(&pos12, &hull.shape, &o.shape, best, simplex, epa) {
+                // Start GJK along the line between the two hulls' centres (link frame).
+                let dir = pos12.transform_point(o.center) - hull.center;
+                if let Some(d) = signed_distance(&pos12, &hull.shape, &o.shape, best, dir, simplex, epa) {
                     best = best.min(d);
+                    if best < -tolerance {
+                        return best;
+                    }
                 }
             }
         }
@@ -402,13 +538,25 @@ impl HandObjectGeometry {
         for (out, (link, point)) in fingertips.iter_mut().zip(&self.fingertips) {
             let p = links[*link].transform_point(*point);
             let tip = ConstantPoint(p);
+            // Lower bound on the distance from p to a hull: its box's and its ball's.
+            let bound = |o: &Hull| box_distance(p, o.center, o.half).max((p - o.center).length() - o.radius);
+            // The hull with the nearest box first, so that the bound prunes the rest early.
+            let first = self
+                .object
+                .iter()
+                .enumerate()
+                .map(|(i, o)| (bound(o), i))
+                .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a })
+                .1;
             let mut best = f64::INFINITY;
-            for o in &self.object {
-                if box_distance(p, o.center, o.half) >= best.max(0.0) {
+            let order = std::iter::once(first).chain((0..self.object.len()).filter(|&i| i != first));
+            for o in order.map(|i| &self.object[i]) {
+                if bound(o) >= best.max(0.0) {
                     continue;
                 }
                 let max = if best.is_finite() { best.max(0.0) } else { f64::MAX };
-                if let Some(d) = signed_distance(&Pose::IDENTITY, &o.shape, &tip, max, simplex, epa) {
+                let dir = p - o.center;
+                if let Some(d) = signed_distance(&Pose::IDENTITY, &o.shape, &tip, max, dir, simplex, epa) {
                     best = best.min(d);
                 }
             }
@@ -419,9 +567,16 @@ impl HandObjectGeometry {
     /// Places the hand (`palm` in the object frame, `outputs` from the model) and returns its
     /// clearance (see [`clearance_at_links`](Self::clearance_at_links)).
     #[inline]
-    pub fn clearance(&self, palm: &Pose, outputs: &[f64], horizon: f64, ws: &mut CheckWorkspace) -> f64 {
+    pub fn clearance(
+        &self,
+        palm: &Pose,
+        outputs: &[f64],
+        horizon: f64,
+        tolerance: f64,
+        ws: &mut CheckWorkspace,
+    ) -> f64 {
         self.link_poses(palm, outputs, ws);
-        self.clearance_at_links(horizon, ws)
+        self.clearance_at_links(horizon, tolerance, ws)
     }
 }
 
@@ -490,11 +645,11 @@ mod tests {
         let mut ws = CheckWorkspace::new(&g);
         // Palm cube spans z in [-0.02, 0]; object face at z = 0.05: gap 0.05 (beyond horizon).
         let palm = Pose::IDENTITY;
-        assert_eq!(g.clearance(&palm, &[0.0], 0.01, &mut ws), 0.01);
-        assert!((g.clearance(&palm, &[0.0], 1.0, &mut ws) - 0.05).abs() < 1e-9);
+        assert_eq!(g.clearance(&palm, &[0.0], 0.01, 1.0, &mut ws), 0.01);
+        assert!((g.clearance(&palm, &[0.0], 1.0, 1.0, &mut ws) - 0.05).abs() < 1e-9);
         // Palm raised by 0.053: the palm's top face 3 mm inside the object.
         let up = Pose::from_translation(Vector::new(0.0, 0.0, 0.053));
-        assert!((g.clearance(&up, &[0.0], 0.01, &mut ws) + 0.003).abs() < 1e-9);
+        assert!((g.clearance(&up, &[0.0], 0.01, 1.0, &mut ws) + 0.003).abs() < 1e-9);
         g.fingertip_distances_at_links(&mut ws);
         // Fingertip point at (0.055, 0, 0.043): 7 mm below the face z = 0.05, 5 mm outside x.
         let d = ws.fingertip_distances()[0];
@@ -512,6 +667,28 @@ mod tests {
         let t = ws.link_poses()[1].transform_point(Vector::new(0.05, 0.0, 0.0));
         assert!((t.x - 0.05 * 1f64.cos()).abs() < 1e-12 && (t.y - 0.05 * 1f64.sin()).abs() < 1e-12);
         assert!((t.z + 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn climbing_support_equals_a_full_scan() {
+        let mut rng = crate::synthetic::SplitMix64::new(3);
+        // Points on an ellipsoid (all hull vertices) and inside it (not).
+        let pts: Vec<[f64; 3]> = (0..400)
+            .map(|i| {
+                let v = [rng.normal(), rng.normal(), rng.normal()];
+                let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                let r = if i % 2 == 0 { 1.0 } else { 0.5 * rng.uniform() };
+                [0.05 * r * v[0] / n, 0.03 * r * v[1] / n, 0.02 * r * v[2] / n]
+            })
+            .collect();
+        let hull = convex_hull(&pts).unwrap();
+        let climbing = ClimbingHull::new(&hull);
+        for _ in 0..2000 {
+            let d = Vector::new(rng.normal(), rng.normal(), rng.normal());
+            let scan = hull.local_support_point(d).dot(d);
+            let climb = climbing.local_support_point(d).dot(d);
+            assert!((scan - climb).abs() <= 1e-15, "{scan} vs {climb}");
+        }
     }
 
     #[test]

@@ -73,7 +73,7 @@ pub struct PlannerConfig {
     /// evaluator's threshold.
     pub max_penetration: f64,
     /// Clearances are measured exactly up to this distance (m) and reported as this value beyond
-    /// it; a larger horizon costs more distance queries. Default 1 cm.
+    /// it; a larger horizon costs more distance queries. Default 5 mm.
     pub clearance_horizon: f64,
     /// Back-off repairs per try, `0..=MAX_BACKOFF_STEPS`: a colliding palm is moved back along
     /// its approach axis (palm −z) by the penetration depth plus `backoff_margin` and checked
@@ -90,7 +90,7 @@ impl Default for PlannerConfig {
             check_geometry: true,
             max_attempts: 4,
             max_penetration: 1e-3,
-            clearance_horizon: 1e-2,
+            clearance_horizon: 5e-3,
             backoff_steps: 0,
             backoff_margin: 2e-3,
         }
@@ -625,7 +625,8 @@ impl Planner {
                     });
                 };
                 checks += 1;
-                let clearance = geometry.clearance(&pose, &ws.joints, cfg.clearance_horizon, cws);
+                let clearance =
+                    geometry.clearance(&pose, &ws.joints, cfg.clearance_horizon, cfg.max_penetration, cws);
                 if clearance >= -cfg.max_penetration {
                     geometry.fingertip_distances_at_links(cws);
                     let outcome = CheckOutcome {
@@ -703,7 +704,13 @@ impl Planner {
             return Err(QueryError::NonFinite { field: "outputs" });
         }
         let cws = ws.check.as_mut().ok_or(QueryError::NoGeometry)?;
-        let clearance = geometry.clearance(&to_parry(&palm), outputs, self.config.clearance_horizon, cws);
+        let clearance = geometry.clearance(
+            &to_parry(&palm),
+            outputs,
+            self.config.clearance_horizon,
+            self.config.max_penetration,
+            cws,
+        );
         geometry.fingertip_distances_at_links(cws);
         Ok(clearance)
     }

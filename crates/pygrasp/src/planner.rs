@@ -284,7 +284,7 @@ impl PyPlanner {
     /// approach axis (`backoff_margin` m beyond the depth). Clearances are measured up to
     /// `clearance_horizon` (m).
     #[new]
-    #[pyo3(signature = (model, sigma=1.0, *, check_geometry=true, max_attempts=4, max_penetration=1e-3, clearance_horizon=1e-2, backoff_steps=0, backoff_margin=2e-3))]
+    #[pyo3(signature = (model, sigma=1.0, *, check_geometry=true, max_attempts=4, max_penetration=1e-3, clearance_horizon=5e-3, backoff_steps=0, backoff_margin=2e-3))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -311,7 +311,7 @@ impl PyPlanner {
 
     /// Loads a model file and precomputes a planner for it (keywords as for the constructor).
     #[staticmethod]
-    #[pyo3(signature = (path, sigma=1.0, *, check_geometry=true, max_attempts=4, max_penetration=1e-3, clearance_horizon=1e-2, backoff_steps=0, backoff_margin=2e-3))]
+    #[pyo3(signature = (path, sigma=1.0, *, check_geometry=true, max_attempts=4, max_penetration=1e-3, clearance_horizon=5e-3, backoff_steps=0, backoff_margin=2e-3))]
     #[allow(clippy::too_many_arguments)]
     fn load(
         py: Python<'_>,
@@ -497,6 +497,45 @@ impl PyPlanner {
             }
             Ok(PyArray1::from_vec(py, flat).reshape([links.len(), 7])?.into_any())
         })
+    }
+
+    /// Times `plan` on each row of `hand_poses` (N, 7) against `object_pose` (7,) inside the core,
+    /// one call at a time on one thread with the GIL released: nanoseconds per call, shape (N,),
+    /// int64. Each call is timed with `std::time::Instant` (about 20 ns of it is the clock).
+    fn time_plans<'py>(
+        &self,
+        py: Python<'py>,
+        hand_poses: &Bound<'py, PyAny>,
+        object_pose: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let (hands, hs) = to_f64(hand_poses, "hand_poses", bad_argument)?;
+        let (object, os) = to_f64(object_pose, "object_pose", bad_argument)?;
+        if !matches!(hs.as_slice(), [_, 7]) || os.as_slice() != [7] {
+            return Err(bad_argument(format!(
+                "`hand_poses` must have shape (N, 7) and `object_pose` (7,), got {} and {}",
+                shape_str(&hs),
+                shape_str(&os)
+            )));
+        }
+        for (i, h) in hands.chunks_exact(7).enumerate() {
+            pose_from_slice("hand_poses", h).map_err(|e| bad_argument(format!("row {i}: {e}")))?;
+        }
+        pose_from_slice("object_pose", &object).map_err(query_error)?;
+        let planner = self.planner.as_ref();
+        let out: Result<Vec<i64>, gmm_core::QueryError> = py.detach(|| {
+            let mut ws = Workspace::new(planner);
+            hands
+                .chunks_exact(7)
+                .map(|h| {
+                    let t = std::time::Instant::now();
+                    let g = planner.plan(h, &object, &mut ws)?;
+                    let ns = t.elapsed().as_nanos() as i64;
+                    std::hint::black_box(g);
+                    Ok(ns)
+                })
+                .collect()
+        });
+        Ok(PyArray1::from_vec(py, out.map_err(query_error)?))
     }
 
     /// Link names of the geometry's chain (empty without geometry).

@@ -1,0 +1,165 @@
+//! The plan-time geometry check (issue 7): per-call latency of checked plans with the bounded
+//! fallback, and criterion timings of its parts.
+//!
+//! Run on a real model with geometry and the evaluator's queries (object frame), written by
+//! `python benches/prepare_geometry_bench.py` (see its `--help`):
+//!
+//! ```text
+//! GRASPGMM_BENCH_MODEL=target/bench-geometry/barrett_airplane_p51.json \
+//! GRASPGMM_BENCH_QUERIES=target/bench-geometry/barrett_airplane_p51.queries.json \
+//!     cargo bench -p gmm-core --bench geometry
+//! ```
+//!
+//! Without the variables it runs on the synthetic toy hand and cube (`synthetic::toy_geometry`).
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use criterion::{criterion_group, BenchmarkId, Criterion};
+use gmm_core::synthetic::{random_pose_model, toy_geometry, SplitMix64};
+use gmm_core::{GmmModel, OrientationEncoding, Planner, PlannerConfig, Workspace};
+
+const OBJECT: [f64; 7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+
+fn load() -> (String, GmmModel, Vec<[f64; 7]>) {
+    match (
+        std::env::var("GRASPGMM_BENCH_MODEL"),
+        std::env::var("GRASPGMM_BENCH_QUERIES"),
+    ) {
+        (Ok(m), Ok(q)) => {
+            let model = GmmModel::load(&m).unwrap_or_else(|e| panic!("{m}: {e}"));
+            let text = std::fs::read_to_string(&q).unwrap_or_else(|e| panic!("{q}: {e}"));
+            let poses: Vec<[f64; 7]> = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{q}: {e}"));
+            (m, model, poses)
+        }
+        _ => {
+            let model = random_pose_model(55, OrientationEncoding::Rot6, 1, 7)
+                .with_geometry(Some(toy_geometry(1)))
+                .expect("toy geometry fits");
+            let mut rng = SplitMix64::new(11);
+            let poses = (0..2000)
+                .map(|_| {
+                    let q = [rng.normal(), rng.normal(), rng.normal(), rng.normal()];
+                    let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+                    let p = [0.15 * rng.normal(), 0.15 * rng.normal(), 0.15 * rng.normal()];
+                    [p[0], p[1], p[2], q[0] / n, q[1] / n, q[2] / n, q[3] / n]
+                })
+                .collect();
+            (
+                "synthetic toy hand + cube (set GRASPGMM_BENCH_MODEL)".into(),
+                model,
+                poses,
+            )
+        }
+    }
+}
+
+fn configs() -> Vec<(&'static str, PlannerConfig)> {
+    let base = PlannerConfig::default();
+    vec![
+        (
+            "unchecked",
+            PlannerConfig {
+                check_geometry: false,
+                ..base
+            },
+        ),
+        (
+            "check M=1",
+            PlannerConfig {
+                max_attempts: 1,
+                ..base
+            },
+        ),
+        ("check M=4", base),
+        (
+            "check M=4 backoff 2",
+            PlannerConfig {
+                backoff_steps: 2,
+                ..base
+            },
+        ),
+    ]
+}
+
+/// Per-call distribution over every query, repeated: a controller cares about the tail.
+fn latency_distribution(name: &str, model: &GmmModel, poses: &[[f64; 7]]) {
+    println!("{name}: {} queries", poses.len());
+    println!("per-call latency (µs; includes ~20 ns of Instant::now):");
+    for (label, config) in configs() {
+        let planner = Planner::with_config(model.clone(), config).expect("valid");
+        let mut ws = Workspace::new(&planner);
+        let rounds = (200_000 / poses.len()).max(1);
+        let mut ns = Vec::with_capacity(rounds * poses.len());
+        let (mut free, mut tries, mut checks) = (0usize, 0usize, 0usize);
+        for r in 0..rounds {
+            for pose in poses {
+                let t = Instant::now();
+                let g = planner.plan(black_box(pose), &OBJECT, &mut ws);
+                let dt = t.elapsed().as_nanos() as u64;
+                ns.push(dt);
+                if r == 0 {
+                    if let Ok(Some(c)) = g.map(|g| g.check) {
+                        free += c.collision_free as usize;
+                        tries += c.attempt;
+                        checks += c.checks;
+                    }
+                }
+            }
+        }
+        ns.sort_unstable();
+        let n = ns.len();
+        let q = |p: f64| ns[((n as f64 * p) as usize).min(n - 1)] as f64 / 1e3;
+        let m = poses.len() as f64;
+        println!(
+            "  {label:<20} median {:>6.2}  p99 {:>6.2}  p99.9 {:>6.2}  max {:>7.2}   planner-free {:>5.1}%  mean try {:.2}  mean checks {:.2}",
+            q(0.5),
+            q(0.99),
+            q(0.999),
+            ns[n - 1] as f64 / 1e3,
+            100.0 * free as f64 / m,
+            tries as f64 / m,
+            checks as f64 / m
+        );
+    }
+    if let Some(g) = Planner::new(model.clone())
+        .ok()
+        .and_then(|p| p.geometry().cloned())
+    {
+        println!(
+            "  geometry: {} links ({} hulls), {} object hulls",
+            g.n_links(),
+            g.n_link_hulls(),
+            g.n_object_hulls()
+        );
+    }
+}
+
+fn bench_check(c: &mut Criterion) {
+    let (name, model, poses) = load();
+    latency_distribution(&name, &model, &poses);
+    let mut group = c.benchmark_group("checked_plan");
+    for (label, config) in configs() {
+        let planner = Planner::with_config(model.clone(), config).expect("valid");
+        let mut ws = Workspace::new(&planner);
+        group.bench_function(BenchmarkId::from_parameter(label), |b| {
+            let mut i = 0;
+            b.iter(|| {
+                i = (i + 1) % poses.len();
+                black_box(
+                    planner
+                        .plan(black_box(&poses[i]), &OBJECT, &mut ws)
+                        .map(|g| g.hand_pose[0]),
+                )
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_check);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}
