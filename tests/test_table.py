@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import inspect
 import json
 from pathlib import Path
 
@@ -63,6 +64,21 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
         "# Results\n\nhand-written before\n\n"
         f"{table.BEGIN_MARKER}\nold table\n{table.END_MARKER}\n\nhand-written after\n"
     )
+    # Start from an evaluate() without issue 7's check_geometry (whatever the installed one
+    # has): the check-on step must appear later without redoing anything.
+    import graspgmm.evaluation as evaluation
+
+    orig, calls = evaluation.evaluate, []
+    native = "check_geometry" in inspect.signature(orig).parameters
+
+    def without_check(model_path, **kwargs):
+        return orig(model_path, **kwargs, **({"check_geometry": False} if native else {}))
+
+    def with_check(model_path, *, check_geometry=False, **kwargs):
+        calls.append(check_geometry)
+        return orig(model_path, **kwargs, **({"check_geometry": check_geometry} if native else {}))
+
+    monkeypatch.setattr(evaluation, "evaluate", without_check)
     argv = ["table", "--out", str(out), *TINY, "--write-docs", "--docs", str(doc)]
     assert cli.main([*argv, "--graspit-dir", str(tmp_path / "nowhere")]) == 0
     assert f"{ROW}: success" in capsys.readouterr().out
@@ -135,14 +151,6 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
 
     # Once evaluate() takes check_geometry (issue 7), a rerun adds the check-on evaluation
     # and redoes nothing else.
-    import graspgmm.evaluation as evaluation
-
-    orig, calls = evaluation.evaluate, []
-
-    def with_check(model_path, *, check_geometry=False, **kwargs):
-        calls.append(check_geometry)
-        return orig(model_path, **kwargs)
-
     monkeypatch.setattr(evaluation, "evaluate", with_check)
     res = table.build_table(out, table.resolve_rows(ROW), opts)
     assert [log.status for log in res[0].logs] == ["skipped"] * 3 + ["ran"]

@@ -118,7 +118,8 @@ MD_EXTRA_COLUMNS = (
     "robust success",
     "lift rate",
     "baseline success / robust",
-    "plan µs: Python call / core batch",
+    "plan µs, Python call: off / on",
+    "plan µs, core batch: off / on",
     "wall s: generate / fit / evaluate",
 )
 
@@ -570,15 +571,33 @@ def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
     return info
 
 
-def _core_batch_us(model_path: Path, data: Path, n: int, seed: int) -> float:
+def _core_batch_us(
+    model_path: Path, data: Path, n: int, seed: int, check: bool | None = None
+) -> float | None:
     """Per-plan time (µs) of one ``plan_batch`` call over ``n`` poses around the training
-    poses (Rust core, all cores, no per-call Python overhead); best of 3."""
+    poses (Rust core, all cores, no per-call Python overhead); best of 3.
+
+    With ``check`` true the planner runs issue 7's geometry check (the model gets its
+    dataset's geometry as :func:`graspgmm.evaluation.evaluate` gives it); ``None`` when the
+    installed core cannot.
+    """
     from scipy.spatial.transform import Rotation
 
     from graspgmm.dataset import GraspDataset
 
-    planner = graspgmm.Planner.load(model_path)
     ds = GraspDataset.load(data)
+    if check:
+        try:
+            from graspgmm.geometry import geometry_for_metadata
+
+            model = graspgmm.GmmModel.load(model_path)
+            if model.geometry is None:
+                model = model.with_geometry(geometry_for_metadata(ds.metadata))
+            planner = graspgmm.Planner(model, check_geometry=True)
+        except (ImportError, AttributeError, TypeError, ValueError):
+            return None
+    else:
+        planner = graspgmm.Planner.load(model_path)
     rng = np.random.default_rng([seed, 4242])
     pos = ds.hand_pose[rng.integers(0, len(ds), n), :3] + rng.normal(0, 0.1, (n, 3))
     quat = Rotation.random(n, random_state=rng).as_quat()
@@ -609,7 +628,7 @@ def _evaluate(model: Path, data: Path, out: Path, opts: TableOptions, check: boo
     with _quiet_stdout():
         res = evaluate(model, **kwargs)
     summary = _json_clean(res["summary"])
-    summary["core_batch_plan_us"] = _core_batch_us(model, data, opts.queries, opts.seed)
+    summary["core_batch_plan_us"] = _core_batch_us(model, data, opts.queries, opts.seed, check)
     _write_json(out, summary)
     return summary
 
@@ -832,6 +851,9 @@ def table_records(results: Sequence[RowResult]) -> list[dict]:
             "time_var_us2": t.get("var"),
             "time_p99_us": t.get("p99"),
             "core_batch_us": r.core_batch_us,
+            "time_mean_us_checked": (c.get("plan_time_us") or {}).get("mean"),
+            "time_p99_us_checked": (c.get("plan_time_us") or {}).get("p99"),
+            "core_batch_us_checked": c.get("core_batch_plan_us"),
             "force_closure": s.get("force_closure_rate"),
             "collision_free": s.get("collision_free_rate"),
             "feasible": s.get("feasible_rate"),
@@ -963,7 +985,10 @@ def render_markdown(
                     _pct(rec["robust_success"]),
                     _pct(rec["lift_rate"]),
                     f"{_pct(rec['baseline_success'])} / {_pct(rec['baseline_robust_success'])}",
-                    f"{_num(rec['time_mean_us'], '.2f')} / {_num(rec['core_batch_us'], '.3f')}",
+                    f"{_num(rec['time_mean_us'], '.2f')} / "
+                    f"{_num(rec['time_mean_us_checked'], '.2f')}",
+                    f"{_num(rec['core_batch_us'], '.3f')} / "
+                    f"{_num(rec['core_batch_us_checked'], '.3f')}",
                     " / ".join(
                         _num(rec[k], ".0f")
                         for k in ("seconds_generate", "seconds_fit", "seconds_evaluate")
