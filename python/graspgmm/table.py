@@ -114,6 +114,7 @@ MD_EXTRA_COLUMNS = (
     "row",
     "success, check off / on",
     "collision-free, off / on",
+    "check: fallbacks",
     "force-closure",
     "robust success",
     "lift rate",
@@ -863,6 +864,7 @@ def table_records(results: Sequence[RowResult]) -> list[dict]:
             "success_checked": c.get("success_rate"),
             "collision_free_checked": c.get("collision_free_rate"),
             "robust_success_checked": c.get("robust_success_rate"),
+            "fallback_rate_checked": c.get("fallback_rate"),
             "baseline_success": b.get("success_rate"),
             "baseline_robust_success": b.get("robust_success_rate"),
             "queries": s.get("queries"),
@@ -965,8 +967,11 @@ def render_markdown(
     lines += [
         "",
         "Beyond the paper: the check columns are issue 7's plan-time collision check "
-        "(`evaluate(check_geometry=...)`); robust success moves the object by 5 mm / 3° "
-        "between planning and execution; the baseline replays the nearest training grasp; "
+        "(`evaluate(check_geometry=...)`; fallbacks: queries whose first plan collided, so "
+        "that the planner tried further components, up to 4; the columns without off / on "
+        "are the check-off evaluation's); robust success moves the "
+        "object by 5 mm / 3° between planning and execution; the baseline replays the "
+        "nearest training grasp; "
         '"core batch" is one `plan_batch` call over the queries divided by their number '
         "(Rust core on all cores, no per-call Python overhead).",
         "",
@@ -981,6 +986,7 @@ def render_markdown(
                     rec["row"],
                     f"{_pct(rec['success'])} / {_pct(rec['success_checked'])}",
                     f"{_pct(rec['collision_free'])} / {_pct(rec['collision_free_checked'])}",
+                    _pct(rec["fallback_rate_checked"]),
                     _pct(rec["force_closure"]),
                     _pct(rec["robust_success"]),
                     _pct(rec["lift_rate"]),
