@@ -179,7 +179,29 @@ struct Hull {
     half: Vector,
     /// Radius of the ball about `center` that holds the hull.
     radius: f64,
+    /// The vertex centroid (inside the hull) and its distance to the nearest face plane: the hull
+    /// scaled about `centroid` by `1 − t / inradius` lies inside its erosion by `t`.
+    centroid: Vector,
+    inradius: f64,
 }
+
+/// A hull scaled about an interior point: `support(d) = c + s (support_hull(d) − c)`.
+struct Scaled<'a> {
+    hull: &'a ClimbingHull,
+    center: Vector,
+    scale: f64,
+}
+
+impl SupportMap for Scaled<'_> {
+    #[inline]
+    fn local_support_point(&self, dir: Vector) -> Vector {
+        self.center + (self.hull.local_support_point(dir) - self.center) * self.scale
+    }
+}
+
+/// Penetration levels, in multiples of the tolerance, tested with eroded link hulls: a colliding
+/// placement's depth is known to exceed the deepest level whose eroded hull still intersects.
+const DEPTH_LEVELS: [f64; 3] = [1.0, 4.0, 16.0];
 
 impl Hull {
     fn new(field: &str, pts: &[[f64; 3]]) -> Result<Self, ModelError> {
@@ -194,10 +216,24 @@ impl Hull {
             .iter()
             .map(|p| (*p - center).length())
             .fold(0.0, f64::max);
+        let pts = hull.points();
+        let centroid = pts.iter().fold(Vector::ZERO, |a, &p| a + p) / pts.len() as f64;
+        let ids = hull.vertices_adj_to_face();
+        let inradius = hull
+            .faces()
+            .iter()
+            .map(|f| {
+                f.normal
+                    .dot(pts[ids[f.first_vertex_or_edge as usize] as usize] - centroid)
+            })
+            .fold(f64::INFINITY, f64::min)
+            .max(0.0);
         Ok(Self {
             center,
             half: aabb.half_extents(),
             radius,
+            centroid,
+            inradius,
             shape: ClimbingHull::new(&hull),
         })
     }
@@ -238,7 +274,11 @@ pub struct CheckWorkspace {
     links: Vec<Pose>,
     fingertips: Vec<f64>,
     simplex: VoronoiSimplex,
+    /// For the eroded-hull tests, so that `simplex` still encloses the origin for EPA.
+    erosion_simplex: VoronoiSimplex,
     epa: EPA,
+    /// Candidate pairs `(score, link hull, object hull)` of one check; capacity for all pairs.
+    pairs: Vec<(f64, u32, u32)>,
 }
 
 impl Clone for CheckWorkspace {
@@ -249,7 +289,9 @@ impl Clone for CheckWorkspace {
             links: self.links.clone(),
             fingertips: self.fingertips.clone(),
             simplex: self.simplex.clone(),
+            erosion_simplex: self.erosion_simplex.clone(),
             epa: EPA::new(),
+            pairs: Vec::with_capacity(self.pairs.capacity()),
         };
         ws.warm_up();
         ws
@@ -273,7 +315,9 @@ impl CheckWorkspace {
             links: vec![Pose::IDENTITY; geometry.n_links],
             fingertips: vec![0.0; geometry.fingertips.len()],
             simplex: VoronoiSimplex::new(),
+            erosion_simplex: VoronoiSimplex::new(),
             epa: EPA::new(),
+            pairs: Vec::with_capacity(geometry.link_hulls.len() * geometry.object.len()),
         };
         ws.warm_up();
         ws
@@ -485,43 +529,114 @@ impl HandObjectGeometry {
     /// Smallest signed distance between any link hull and the object at the link poses in `ws`
     /// (from [`link_poses`](Self::link_poses)), capped above at `horizon`.
     ///
-    /// While no pair penetrates deeper than `tolerance`, the result is the exact minimum. The scan
-    /// stops at the first pair that does (the placement collides either way) and returns that
-    /// pair's depth: then the hand penetrates *at least* this deep. This bounds the cost of
-    /// colliding placements, which the fallback meets most.
+    /// While no pair penetrates deeper than `tolerance`, the result is exact (GJK, and EPA for
+    /// shallow penetrations). The scan stops at the first pair known to penetrate deeper:
+    /// GJK first tests the link hull eroded by `tolerance` (scaled about its centroid, which keeps
+    /// it inside the erosion: if it still meets the object hull, the depth exceeds `tolerance`,
+    /// no EPA needed), then by 4 and 16 times the tolerance, and the result is minus the deepest
+    /// level that still meets it, a lower bound on the depth. This bounds the cost of colliding
+    /// placements, which the fallback meets most.
     pub fn clearance_at_links(&self, horizon: f64, tolerance: f64, ws: &mut CheckWorkspace) -> f64 {
         let CheckWorkspace {
-            links, simplex, epa, ..
+            links,
+            simplex,
+            erosion_simplex,
+            epa,
+            pairs,
+            ..
         } = ws;
-        let mut best = horizon;
-        for (link, hull) in &self.link_hulls {
+        // Broad phase: pairs whose boxes and balls come within the horizon, the most overlapping
+        // balls first, so that a colliding placement meets a deep pair early and stops.
+        pairs.clear();
+        for (li, (link, hull)) in self.link_hulls.iter().enumerate() {
             let pose = &links[*link];
             let m = pose.rotation;
             // World box of the link hull: centre moved, half extents through |R|.
             let c = pose.transform_point(hull.center);
             let (cx, cy, cz) = (m * Vector::X, m * Vector::Y, m * Vector::Z);
             let h = cx.abs() * hull.half.x + cy.abs() * hull.half.y + cz.abs() * hull.half.z;
-            if !boxes_near(c, h, self.object_center, self.object_half, best) {
+            if !boxes_near(c, h, self.object_center, self.object_half, horizon) {
                 continue;
             }
-            let pos12 = pose.inverse();
-            for o in &self.object {
-                if !boxes_near(c, h, o.center, o.half, best)
-                    || (c - o.center).length() - hull.radius - o.radius > best
+            for (oi, o) in self.object.iter().enumerate() {
+                let gap = (c - o.center).length() - hull.radius - o.radius;
+                if gap <= horizon
+                    && boxes_near(c, h, o.center, o.half, horizon)
+                    && pairs.len() < pairs.capacity()
                 {
-                    continue;
+                    pairs.push((gap, li as u32, oi as u32));
                 }
-                // Start GJK along the line between the two hulls' centres (link frame).
-                let dir = pos12.transform_point(o.center) - hull.center;
-                if let Some(d) = signed_distance(&pos12, &hull.shape, &o.shape, best, dir, simplex, epa) {
+            }
+        }
+        pairs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        let mut best = horizon;
+        for &(gap, li, oi) in pairs.iter() {
+            if gap > best {
+                continue;
+            }
+            let (link, hull) = &self.link_hulls[li as usize];
+            let o = &self.object[oi as usize];
+            let pos12 = links[*link].inverse();
+            // Start GJK along the line between the two hulls' centres (link frame).
+            let dir = pos12.transform_point(o.center) - hull.center;
+            let dir = dir.try_normalize().unwrap_or(Vector::X);
+            simplex.reset(CsoPoint::from_shapes(&pos12, &hull.shape, &o.shape, dir));
+            match gjk::closest_points(&pos12, &hull.shape, &o.shape, best, true, simplex) {
+                GJKResult::ClosestPoints(p1, p2, n) => best = best.min((p2 - p1).dot(n)),
+                GJKResult::Intersection => {
+                    let depth = self.depth_level(hull, &pos12, o, tolerance, dir, erosion_simplex);
+                    if depth > 0.0 {
+                        // At least `depth` deep: reported a hair beyond it, so that a level
+                        // equal to the tolerance still reads as colliding.
+                        return -depth * (1.0 + 1e-9) - 1e-12;
+                    }
+                    // Shallow: EPA says whether it is within the tolerance.
+                    let d = match epa.closest_points(&pos12, &hull.shape, &o.shape, simplex) {
+                        Some((p1, p2, n)) => (p2 - p1).dot(n).min(0.0),
+                        None => 0.0,
+                    };
                     best = best.min(d);
                     if best < -tolerance {
                         return best;
                     }
                 }
+                GJKResult::Proximity(_) | GJKResult::NoIntersection(_) => {}
             }
         }
         best
+    }
+
+    /// The deepest of [`DEPTH_LEVELS`] (times `tolerance`) at which the eroded link hull still
+    /// meets the object hull, or 0 when even the first does not.
+    #[inline]
+    fn depth_level(
+        &self,
+        hull: &Hull,
+        pos12: &Pose,
+        o: &Hull,
+        tolerance: f64,
+        dir: Vector,
+        simplex: &mut VoronoiSimplex,
+    ) -> f64 {
+        let mut level = 0.0;
+        for k in DEPTH_LEVELS {
+            let t = k * tolerance.max(1e-6);
+            let scale = 1.0 - t / hull.inradius;
+            if scale.is_nan() || scale <= 0.0 {
+                break;
+            }
+            let eroded = Scaled {
+                hull: &hull.shape,
+                center: hull.centroid,
+                scale,
+            };
+            simplex.reset(CsoPoint::from_shapes(pos12, &eroded, &o.shape, dir));
+            if gjk::closest_points(pos12, &eroded, &o.shape, 0.0, false, simplex) != GJKResult::Intersection {
+                break;
+            }
+            level = t;
+        }
+        level
     }
 
     /// Signed distance of each fingertip point to the object at the link poses in `ws`, into
@@ -654,6 +769,29 @@ mod tests {
         // Fingertip point at (0.055, 0, 0.043): 7 mm below the face z = 0.05, 5 mm outside x.
         let d = ws.fingertip_distances()[0];
         assert!((d - 0.005f64.hypot(0.007)).abs() < 1e-9, "{d}");
+    }
+
+    #[test]
+    fn deep_penetrations_are_bounded_without_epa_and_never_overstated() {
+        let mut s = spec();
+        s.validate(1, None).unwrap();
+        let g = HandObjectGeometry::new(&s).unwrap();
+        let mut ws = CheckWorkspace::new(&g);
+        // The palm's top face (z = 0 in the palm frame) reaches depth `d` into the object's
+        // bottom face at z = 0.05.
+        for d in [0.0005, 0.002, 0.005, 0.012, 0.03] {
+            let palm = Pose::from_translation(Vector::new(0.0, 0.0, 0.05 + d));
+            let c = g.clearance(&palm, &[0.0], 0.005, 1e-3, &mut ws);
+            assert!(
+                c >= -d - 1e-12,
+                "depth {d}: reported {c} is deeper than the truth"
+            );
+            if d <= 1e-3 {
+                assert!((c + d).abs() < 1e-9, "shallow contacts are exact: {c} vs {d}");
+            } else {
+                assert!(c < -1e-3, "depth {d} beyond the tolerance must collide: {c}");
+            }
+        }
     }
 
     #[test]

@@ -8,7 +8,13 @@
 //! 1. **membership** of the query in the model, `f(q) = Σ_k exp(−½ d_k²)` (eq. 6–7);
 //! 2. closed-form **projection** onto the `σ`-boundary of the nearest component in Mahalanobis
 //!    distance when no component is within `σ` (eq. 8–10);
-//! 3. **Gaussian Mixture Regression** of the finger joints (eq. 12–16).
+//! 3. **Gaussian Mixture Regression** of the finger joints (eq. 12–16);
+//! 4. beyond the paper, when the model file carries the hand and object geometry
+//!    (`docs/geometry-format.md`): a **geometry check** of the planned placement (the core's own
+//!    forward kinematics, parry's GJK/EPA between link hulls and object hulls) and a **bounded
+//!    fallback** to the next-nearest components when it collides ([`PlannerConfig`],
+//!    [`CheckOutcome`]); still allocation-free, at most
+//!    `max_attempts · (backoff_steps + 1)` checks per query.
 //!
 //! ```
 //! use gmm_core::{synthetic, OrientationEncoding, Planner, Workspace};

@@ -145,10 +145,13 @@ pub struct CheckOutcome {
     /// The returned placement penetrates the object by at most `max_penetration`.
     pub collision_free: bool,
     /// Smallest signed distance (m) between the hand's link hulls and the object at the returned
-    /// placement: negative is the penetration depth, capped above at `clearance_horizon`.
+    /// placement, capped above at `clearance_horizon`. Exact while the placement is within the
+    /// tolerance; for a colliding placement, minus a lower bound on the penetration depth (the
+    /// check stops at the first pair known to be deeper than the tolerance, see
+    /// [`HandObjectGeometry::clearance_at_links`]).
     pub clearance: f64,
     /// Which try produced the grasp, from 1 (the paper's plan): the first collision-free try, or
-    /// the least-penetrating one when none is free.
+    /// the least-penetrating one (by that bound) when none is free.
     pub attempt: usize,
     /// Placements checked in all (tries times back-off steps taken), at most
     /// `max_attempts · (backoff_steps + 1)`.
