@@ -160,6 +160,12 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
     extra = _md_tables((out / "results.md").read_text())[1]
     assert "–" not in extra[2][1]  # success with the check off / on, both filled
 
+    # --report-only runs nothing: with other settings the row is reported as not run.
+    opts.report_only, opts.queries = True, 11
+    res = table.build_table(out, table.resolve_rows(ROW), opts)
+    assert res[0].summary is None and "not run (--report-only)" in res[0].note
+    assert not (out / "state" / f"{ROW}.evaluate.json").read_text().count('"queries": 11')
+
 
 def test_unavailable_rows_are_noted_without_work(tmp_path, monkeypatch):
     monkeypatch.setattr(table, "_icub_available", lambda: (False, "cyipopt is not installed"))

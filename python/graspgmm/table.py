@@ -286,6 +286,9 @@ class TableOptions:
     workers : int
     graspit_dir : Path or None
     progress : bool
+    report_only : bool
+        Run no step: report what the folder holds (steps without an up-to-date output are
+        left out, with a note).
     """
 
     queries: int = DEFAULT_QUERIES
@@ -303,6 +306,7 @@ class TableOptions:
     workers: int = 1
     graspit_dir: Path | None = None
     progress: bool = True
+    report_only: bool = False
 
     def size(self, row: Row) -> int:
         """Candidates (Barrett) or starts (iCub) for ``row``."""
@@ -706,8 +710,8 @@ def build_table(
                 continue
             try:
                 _run_row(res, row, source, size, out, state, opts, check_supported, bar, log)
-            except (ValueError, OSError) as exc:  # a failed step: note it, go on
-                res.note = f"failed: {exc}"
+            except (ValueError, OSError, _NotRun) as exc:  # a failed step: note it, go on
+                res.note = str(exc) if isinstance(exc, _NotRun) else f"failed: {exc}"
                 done = {entry.step for entry in res.logs}
                 for s in ("generate", "fit", "evaluate", "evaluate_checked")[:n_steps]:
                     if s not in done:
@@ -715,6 +719,16 @@ def build_table(
     finally:
         bar.close()
     return results
+
+
+class _NotRun(Exception):
+    """A step without an up-to-date output in a ``report_only`` run."""
+
+
+def _require_run(opts: TableOptions, step: _Step) -> None:
+    if opts.report_only:
+        why = f" ({step.why})" if step.why else ""
+        raise _NotRun(f"not run (--report-only): no up-to-date {step.step} output{why}")
 
 
 def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log) -> None:
@@ -733,6 +747,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
     if step.up_to_date():
         log(res, StepLog(row.name, "generate", "skipped", step.record["seconds"]))
     else:
+        _require_run(opts, step)
         status = "redone" if step.why and step.why != "no manifest" else "ran"
         parts = data.with_name(data.name + ".parts")
         pending = state / f"{row.name}.generate.pending.json"
@@ -773,6 +788,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
     if step.up_to_date():
         log(res, StepLog(row.name, "fit", "skipped", step.record["seconds"]))
     else:
+        _require_run(opts, step)
         status = "redone" if step.why and step.why != "no manifest" else "ran"
         t0 = time.perf_counter()
         info = _fit(data, model, opts)
@@ -801,7 +817,11 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         bar.set_description(f"{row.name}: {name}")
         if step.up_to_date():
             log(res, StepLog(row.name, name, "skipped", step.record["seconds"]))
+        elif check and opts.report_only:
+            log(res, StepLog(row.name, name, "unavailable", note="not run (--report-only)"))
+            continue
         else:
+            _require_run(opts, step)
             status = "redone" if step.why and step.why != "no manifest" else "ran"
             t0 = time.perf_counter()
             _evaluate(model, data, target, opts, check)
@@ -1244,6 +1264,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="the file --write-docs edits (default: the repository's docs/results.md)",
     )
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="run no step: write the table from what --out already holds",
+    )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
@@ -1265,6 +1290,7 @@ def options_from_args(args: argparse.Namespace) -> TableOptions:
         workers=args.workers,
         graspit_dir=args.graspit_dir if args.graspit_dir is not None else default_graspit_dir(),
         progress=not args.no_progress,
+        report_only=args.report_only,
     )
 
 
