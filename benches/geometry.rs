@@ -5,8 +5,8 @@
 //! `python benches/prepare_geometry_bench.py` (see its `--help`):
 //!
 //! ```text
-//! GRASPGMM_BENCH_MODEL=target/bench-geometry/barrett_airplane_p51.json \
-//! GRASPGMM_BENCH_QUERIES=target/bench-geometry/barrett_airplane_p51.queries.json \
+//! GRASPGMM_BENCH_MODEL=$PWD/target/bench-geometry/graspit_airplane.json \
+//! GRASPGMM_BENCH_QUERIES=$PWD/target/bench-geometry/graspit_airplane.queries.json \
 //!     cargo bench -p gmm-core --bench geometry
 //! ```
 //!
