@@ -339,6 +339,10 @@ pub struct Planner {
     geometry: Option<HandObjectGeometry>,
     /// Nearest components to record per query: `max_attempts` capped at `K` when checking, else 0.
     n_order: usize,
+    /// Added to a component's squared distance when ranking fallback tries: large for components
+    /// whose own mean placement collides (a mean that averages grasps from two sides of the
+    /// object lies inside it), 0 otherwise.
+    fallback_penalty: Vec<f64>,
 }
 
 /// nalgebra isometry to parry pose.
@@ -479,7 +483,40 @@ impl Planner {
                 0
             },
             geometry,
-        })
+            fallback_penalty: vec![0.0; k],
+        }
+        .with_fallback_penalties())
+    }
+
+    /// Flags the components whose mean placement (mean pose, mean joints) collides.
+    fn with_fallback_penalties(mut self) -> Self {
+        let (Some(geometry), Some(encoding)) = (self.geometry.as_ref(), self.model.orientation_encoding())
+        else {
+            return self;
+        };
+        let mut cws = CheckWorkspace::new(geometry);
+        let (qd, od) = (self.model.query_dims(), self.model.output_dims());
+        let norm = self.model.normalization();
+        let mut joints = vec![0.0; od.len()];
+        for c in 0..self.k {
+            let mu = self.model.mean(c);
+            let x = |i: usize| mu[i] * norm.scale[i] + norm.mean[i];
+            let q: Vec<f64> = qd.iter().map(|&i| x(i)).collect();
+            for (j, &i) in joints.iter_mut().zip(od) {
+                *j = x(i);
+            }
+            let Ok(rotation) = encoding.decode(&q[3..]) else {
+                continue;
+            };
+            let pose = Isometry3::from_parts(Translation3::new(q[0], q[1], q[2]), rotation);
+            let tol = self.config.max_penetration;
+            let clearance = geometry.clearance(&to_parry(&pose), &joints, tol, tol, &mut cws);
+            if clearance < -tol {
+                // Far larger than any squared distance that can still yield a weight.
+                self.fallback_penalty[c] = 1e12;
+            }
+        }
+        self
     }
 
     /// The model this planner was built from.
@@ -902,7 +939,7 @@ impl Planner {
             }
         }
         if self.n_order > 0 {
-            self.record_order(d2, q, q0, order, order_d2);
+            self.record_order(d2, nearest, q, q0, order, order_d2);
         }
         exp_neg_half::<FMA>(beta, d2);
         let membership = block_sum::<FMA>(beta);
@@ -1039,12 +1076,16 @@ impl Planner {
         self.gmr_at::<FMA>(d2, acc, beta, beta2, q, joints, joints_cov, cov_tri);
     }
 
-    /// Records the `n_order` nearest components (insertion into a sorted array of at most
-    /// [`MAX_ATTEMPTS`]) and keeps the normalized query for fallback tries.
+    /// Records the tries' components: the nearest first (the paper's plan), then the next-nearest
+    /// in Mahalanobis order among components whose own mean placement is collision-free, then
+    /// (only to fill the tries) the others; insertion into a sorted array of at most
+    /// [`MAX_ATTEMPTS`]. Keeps the normalized query for the fallback tries.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn record_order(
         &self,
         d2: &[Block],
+        nearest: usize,
         q: &[f64],
         q0: &mut [f64],
         order: &mut [usize; MAX_ATTEMPTS],
@@ -1052,18 +1093,25 @@ impl Planner {
     ) {
         let m = self.n_order;
         q0.copy_from_slice(q);
-        order_d2[..m].fill(f64::INFINITY);
-        for (c, &v) in d2.as_flattened()[..self.k].iter().enumerate() {
-            if v < order_d2[m - 1] {
-                let mut i = m - 1;
-                while i > 0 && order_d2[i - 1] > v {
-                    order_d2[i] = order_d2[i - 1];
-                    order[i] = order[i - 1];
-                    i -= 1;
-                }
-                order_d2[i] = v;
-                order[i] = c;
+        let d = d2.as_flattened();
+        order[0] = nearest;
+        order_d2[0] = d[nearest];
+        let mut key = [f64::INFINITY; MAX_ATTEMPTS];
+        for (c, (&v, &penalty)) in d[..self.k].iter().zip(&self.fallback_penalty).enumerate() {
+            let kv = v + penalty;
+            if c == nearest || kv >= key[m - 1] {
+                continue;
             }
+            let mut i = m - 1;
+            while i > 1 && key[i - 1] > kv {
+                key[i] = key[i - 1];
+                order_d2[i] = order_d2[i - 1];
+                order[i] = order[i - 1];
+                i -= 1;
+            }
+            key[i] = kv;
+            order_d2[i] = v;
+            order[i] = c;
         }
     }
 
