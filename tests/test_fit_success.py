@@ -1,28 +1,160 @@
-"""`graspgmm fit --components success`: K chosen by simulated grasp success."""
+"""K by simulated grasp success: the light evaluation (``planned_success``), ``success_scores``
+and ``graspgmm fit``'s default rule ``--components success``."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import graspgmm
-from graspgmm.cli import main
+from graspgmm.cli import SUCCESS_K_STEP, SUCCESS_QUERIES, build_parser, main
+from graspgmm.evaluation import (
+    SUCCESS_SEED,
+    EvaluationError,
+    evaluate,
+    planned_success,
+    success_scores,
+)
+from graspgmm.fitting import _file_sha256, fit_dataset
+from graspgmm.generation import run
+from graspgmm.generation.lattice import LatticeTask
+
+#: The planner's summary fields, which the light path shares with evaluate().
+PLAN_FIELDS = (
+    "hand object queries components training_size encoding sigma seed success_rate "
+    "force_closure_rate collision_free_rate feasible_rate projected_rate quality_train_mean "
+    "quality_result_mean check_geometry max_attempts backoff_steps planner_collision_free_rate "
+    "fallback_rate max_penetration_m query_distance_m dataset"
+).split()
+PLAN_ARRAYS = (
+    "query_pose query_distance plan_pose plan_joints projected mahalanobis plan_clearance "
+    "plan_attempts plan"
+).split()
 
 
-@pytest.mark.slow
-def test_fit_chooses_k_by_success(tmp_path, capsys) -> None:
-    data = tmp_path / "cyl.npz"
-    gen = ["generate", "--hand", "barrett", "--object", "cylinder", "--candidates", "700"]
-    assert main([*gen, "--out", str(data), "--workers", "1", "--no-progress"]) == 0
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A tiny Barrett/cylinder training set (generated in seconds) and a K = 6 model of it."""
+    d = tmp_path_factory.mktemp("fs")
+    ds = run(
+        LatticeTask("barrett", "cylinder", 1.0, 300),
+        300,
+        d / "cyl.npz",
+        seed=1,
+        workers=1,
+        progress=False,
+    )
+    assert len(ds) > 60
+    fit = fit_dataset(ds, components=6, seed=0, dataset_sha256=_file_sha256(d / "cyl.npz"))
+    fit.model.save(d / "cyl.json")
+    return d / "cyl.json", d / "cyl.npz", ds
+
+
+@pytest.mark.parametrize("check", [True, False])
+def test_light_path_equals_the_full_evaluation(trained, check) -> None:
+    model, _, _ = trained
+    kw = dict(queries=12, seed=5, progress=False, check_geometry=check)
+    full = evaluate(model, workers=1, **kw)
+    light = planned_success(model, **kw)
+    assert light["summary"]["success_rate"] == full["summary"]["success_rate"]
+    for f in PLAN_FIELDS:
+        assert light["summary"][f] == full["summary"][f], f
+    for a in PLAN_ARRAYS:
+        np.testing.assert_array_equal(light["per_query"][a], full["per_query"][a], err_msg=a)
+    assert light["summary"]["check_geometry"] is check
+    assert light["summary"]["seconds"]["executions"] == 12  # a quarter of evaluate's or less
+    assert full["summary"]["seconds"]["executions"] > 3 * 12
+
+
+def test_success_scores_are_the_light_path_of_each_k(trained) -> None:
+    _, data, ds = trained
+    fit = fit_dataset(ds, components="cv", k_range=(2, 6), k_step=4, seed=0)
+    scores = success_scores(fit, data, queries=10, seed=3)
+    assert sorted(scores) == [2, 6]
+    for k in (2, 6):  # one pool over every K gives what separate runs give
+        alone = planned_success(model=fit.model_for(k), dataset=data, queries=10, seed=3)
+        assert scores[k] == alone["summary"]["success_rate"]
+    # The default seed is not the evaluation's 0 (K must not be chosen on its queries).
+    assert SUCCESS_SEED != 0
+    assert success_scores(fit, data, ks=[6], queries=10) == {
+        6: planned_success(model=fit.model_for(6), dataset=data, queries=10, seed=SUCCESS_SEED)[
+            "summary"
+        ]["success_rate"]
+    }
+
+
+def test_bad_inputs_to_the_light_path(trained) -> None:
+    model, data, ds = trained
+    fit = fit_dataset(ds, components="cv", k_range=(2, 4), k_step=2, seed=0)
+    with pytest.raises(EvaluationError, match=r"unknown option.*noise_pos"):
+        success_scores(fit, data, noise_pos=0.01)
+    with pytest.raises(EvaluationError, match="no K"):
+        success_scores(fit, data, ks=[])
+    with pytest.raises(EvaluationError, match=r"K = \[3\] not fitted"):
+        success_scores(fit, data, ks=[2, 3])
+    with pytest.raises(EvaluationError, match="queries must be a positive integer"):
+        success_scores(fit, data, queries=0)
+    with pytest.raises(EvaluationError, match="seed must be"):
+        planned_success(model, seed=-1)
+    with pytest.raises(EvaluationError, match="sigma"):
+        planned_success(model, sigma=float("nan"))
+    with pytest.raises(EvaluationError, match="no model"):
+        planned_success()
+    with pytest.raises(EvaluationError, match="does not exist"):
+        planned_success(data.with_name("missing.json"))
+    with pytest.raises(EvaluationError, match="needs its dataset"):
+        planned_success(model=fit.model)
+    with pytest.raises(EvaluationError, match="max_attempts"):
+        planned_success(model, max_attempts=0)
+
+
+def test_success_is_the_default_rule() -> None:
+    args = build_parser().parse_args(["fit", "d.npz", "--out", "m.json"])
+    assert args.components == "success"
+    assert args.success_queries == SUCCESS_QUERIES and args.k_step is None
+    assert build_parser().parse_args(["fit", "d.npz", "--out", "m", "--components", "7"])
+    for rule in ("auto", "cv", "bic", "40"):
+        parsed = build_parser().parse_args(["fit", "d.npz", "--out", "m", "--components", rule])
+        assert parsed.components == rule
+
+
+def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
+    _, data, _ = trained
     out = tmp_path / "m.json"
-    argv = ["fit", str(data), "--out", str(out), "--components", "success", "--k-range", "3:9"]
-    argv += ["--k-step", "3", "--success-queries", "15", "--no-progress"]
-    assert main(argv) == 0
+    argv = ["fit", str(data), "--out", str(out), "--k-range", "2:14", "--success-queries", "8"]
+    assert main([*argv, "--no-progress"]) == 0
     model = graspgmm.GmmModel.load(out)
-    assert model.metadata["k_rule"] == "success"
+    md = model.metadata
+    assert md["k_rule"] == "success"
+    ks = [*range(2, 15, SUCCESS_K_STEP), 14]  # the success rule's coarser default step
+    assert md["k_sweep"]["ks"] == ks and md["k_success"]["ks"] == ks
+    assert md["k_success"]["seed"] == SUCCESS_SEED and md["k_success"]["queries"] == 8
+    assert md["k_success"]["k_likelihood"] >= 2
+    scores = dict(zip(md["k_success"]["ks"], md["k_success"]["success"], strict=True))
+    assert model.n_components == max(sorted(scores), key=lambda k: scores[k])
     printed = capsys.readouterr().out
-    split = (line.split() for line in printed.splitlines())
-    rows = [r for r in split if len(r) >= 2 and r[0].isdigit() and r[1].endswith("%")]
-    assert [int(r[0]) for r in rows] == [3, 6, 9]
-    best = max(rows, key=lambda r: float(r[1].rstrip("%")))
-    assert model.n_components == int(next(r for r in rows if "<-" in r)[0])
-    assert float(next(r for r in rows if "<-" in r)[1].rstrip("%")) == float(best[1].rstrip("%"))
+    assert "pybullet" not in printed  # PyBullet's banner goes to stderr
+    rows = [r.split() for r in printed.splitlines() if r[:1].isdigit()]
+    assert [int(r[0]) for r in rows] == ks
+    assert int(next(r for r in rows if "<-" in r)[0]) == model.n_components
+    # The rule's result is reproducible, and an explicit K still skips the sweep.
+    again = tmp_path / "again.json"
+    argv2 = ["fit", str(data), "--out", str(again), "--k-range", "2:14", "--success-queries", "8"]
+    assert main([*argv2, "--no-progress"]) == 0
+    assert again.read_bytes() == out.read_bytes()
+    assert main(["fit", str(data), "--out", str(again), "--components", "5", "--no-progress"]) == 0
+    assert graspgmm.GmmModel.load(again).metadata["k_rule"] == "explicit"
+
+
+def test_fit_cli_bad_inputs(trained, tmp_path, capsys) -> None:
+    _, data, _ = trained
+    out = str(tmp_path / "m.json")
+    with pytest.raises(SystemExit) as exc:
+        main(["fit", str(data), "--out", out, "--success-queries", "0"])
+    assert exc.value.code == 2
+    assert main(["fit", str(data), "--out", out, "--components", "many"]) == 2
+    assert "success" in capsys.readouterr().err
+    # A K range beyond what 100-odd grasps support: one line, exit 2.
+    assert main(["fit", str(data), "--out", out, "--k-range", "900:990", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "more than" in err[0]

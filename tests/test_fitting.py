@@ -283,6 +283,7 @@ def test_cli_fit_end_to_end(tmp_path, grasps, capsys):
     out = tmp_path / "m.json"
     plots = tmp_path / "plots"
     argv = ["fit", str(data), "--out", str(out), "--k-range", "3:12", "--k-step", "3"]
+    argv += ["--components", "auto"]  # the default rule, success, needs the simulator
     rc = main([*argv, "--plots", str(plots), "--hand", "barrett", "--no-progress"])
     assert rc == 0
     model = graspgmm.GmmModel.load(out)
@@ -339,7 +340,8 @@ def test_generated_dataset_fits_and_plans(tmp_path):
     gen = ["generate", "--hand", "barrett", "--object", "cylinder", "--candidates", "400"]
     assert main([*gen, "--out", str(data), "--workers", "1", "--no-progress"]) == 0
     ds = GraspDataset.load(data)
-    assert main(["fit", str(data), "--out", str(out), "--k-range", "4:12", "--no-progress"]) == 0
+    argv = ["fit", str(data), "--out", str(out), "--k-range", "4:12", "--components", "auto"]
+    assert main([*argv, "--no-progress"]) == 0
     model = graspgmm.GmmModel.load(out)
     assert model.metadata["training_size"] == len(ds) and model.metadata["object"] == "cylinder"
     batch = graspgmm.Planner(model).plan_batch(ds.hand_pose, IDENTITY)

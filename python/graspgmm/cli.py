@@ -175,57 +175,123 @@ register(
 )
 
 
+#: ``graspgmm fit --components success`` defaults: queries per K, the sweep's K range and step
+#: (the likelihood rules keep :data:`graspgmm.fitting.DEFAULT_K_RANGE` and ``DEFAULT_K_STEP``).
+#: Small K are left out: they never win on success and their failed grasps are the slowest
+#: to execute (K = 5: 0.67 s per grasp against 0.1 s at K = 45 on the shoe, docs/fitting.md).
+SUCCESS_QUERIES = 300
+SUCCESS_K_RANGE = (10, 80)
+SUCCESS_K_STEP = 10
+
+_FIT_EPILOG = """K rules (--components):
+  success  fit the sweep, then execute every K's planned grasps in the simulator on
+           --success-queries held-out queries (seed --seed + 7919, never the evaluation's
+           default 0; the geometry check on) and keep the K with the highest success
+           (default; FINDINGS.md: BIC picks far too few components for grasp data)
+  auto     largest K whose CV held-out log-likelihood is within one standard error of
+           the best (no simulation)
+  cv       K of the best CV held-out log-likelihood
+  bic      BIC's argmin (the paper's rule)
+  K        this many components, no sweep
+The success rule sweeps K = 10..80 step 10 by default, the others K = 5..80 step 5.
+Runs are reproducible: the same data, options and --seed give the same model file."""
+
+
 def _fit_arguments(p: argparse.ArgumentParser) -> None:
-    from graspgmm.fitting import add_arguments
+    from graspgmm.fitting import DEFAULT_K_RANGE, DEFAULT_K_STEP, add_arguments
 
     add_arguments(p)
+    p.epilog = _FIT_EPILOG
     for action in p._actions:
         if action.dest == "components":
-            action.metavar = "auto|cv|bic|success|K"
-            action.help += (
-                "; success: fit the sweep, then evaluate every K's planned grasps in the "
-                "simulator on --success-queries held-out queries and keep the best"
+            action.default = "success"
+            action.metavar = "success|auto|cv|bic|K"
+            action.help = "how to choose the number of Gaussians (default success, see below)"
+        elif action.dest == "workers":
+            action.help = (
+                "processes for the sweep and the success rule's executions (default 1); the "
+                "model does not depend on it"
+            )
+        elif action.dest == "k_range":
+            action.default = None
+            action.help = (
+                "inclusive K range of the sweep (default {}:{} with the success rule, {}:{} with "
+                "the others; clipped to what the data supports)".format(
+                    *SUCCESS_K_RANGE, *DEFAULT_K_RANGE
+                )
+            )
+        elif action.dest == "k_step":
+            action.default = None
+            action.help = (
+                f"K step of the sweep (default {SUCCESS_K_STEP} with the success rule, "
+                f"{DEFAULT_K_STEP} with the others)"
             )
     p.add_argument(
         "--success-queries",
         type=_positive_int,
-        default=300,
-        help="with --components success: queries evaluated per K (default 300)",
+        default=SUCCESS_QUERIES,
+        metavar="N",
+        help=f"success rule: held-out queries evaluated per K (default {SUCCESS_QUERIES})",
     )
 
 
 def _fit(args: argparse.Namespace) -> int:
-    if args.components == "success":
-        return _fit_by_success(args)
-    from graspgmm.fitting import run_cli
+    from graspgmm.fitting import DEFAULT_K_RANGE, DEFAULT_K_STEP, run_cli
 
+    success = args.components == "success"
+    if args.k_range is None:
+        args.k_range = SUCCESS_K_RANGE if success else DEFAULT_K_RANGE
+    if args.k_step is None:
+        args.k_step = SUCCESS_K_STEP if success else DEFAULT_K_STEP
+    if success:
+        return _fit_by_success(args)
     return run_cli(args)
 
 
 def _fit_by_success(args: argparse.Namespace) -> int:
     """K by the success of planned grasps in the simulator, not by likelihood (FINDINGS.md: BIC
     picks far too few components for grasp data). Lives here because it joins fitting and
-    evaluation, which know nothing of each other."""
-    from graspgmm.evaluation import success_scores
-    from graspgmm.fitting import choose_k, fit_from_args, plot_sweep
+    evaluation, which know nothing of each other. Each K's model is measured by the light
+    evaluation (:func:`graspgmm.evaluation.planned_success`: the planner's nominal grasps only,
+    geometry check on) on the same held-out queries."""
+    import time
 
-    _, result = fit_from_args(args, components="auto")
-    # Another seed than `graspgmm evaluate`'s default, so that K is not chosen on its queries.
-    scores = success_scores(
-        result, args.data, queries=args.success_queries, seed=args.seed + 7919, workers=args.workers
-    )
-    k = choose_k(result.sweep, "scores", scores=scores)
-    model = result.model_for(k, rule="success")
+    from graspgmm.evaluation import SUCCESS_SEED, fit_model_by_success, stdout_to_stderr
+    from graspgmm.fitting import fit_from_args, plot_slice, plot_sweep
+
+    t0 = time.perf_counter()
+    ds, result = fit_from_args(args, components="auto")
+    t_sweep = time.perf_counter() - t0
+    # Another seed than `graspgmm evaluate`'s default (0), so that K is not chosen on its
+    # queries.
+    seed = args.seed + SUCCESS_SEED
+    with stdout_to_stderr():
+        k, scores, model = fit_model_by_success(
+            result,
+            args.data,
+            queries=args.success_queries,
+            seed=seed,
+            workers=args.workers,
+            progress=not args.no_progress,
+        )
+    t_success = time.perf_counter() - t0 - t_sweep
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     model.save(args.out)
-    if args.plots is not None:
-        Path(args.plots).mkdir(parents=True, exist_ok=True)
-        plot_sweep(result.sweep, Path(args.plots) / "k_sweep.png", k)
     print("K  success")
     for kk in sorted(scores):
         print(f"{kk:<3}{scores[kk]:8.1%}{'  <-' if kk == k else ''}")
-    chosen = f"K = {k} (success on {args.success_queries} queries; auto would pick {result.k})"
-    print(f"{chosen} -> {args.out}")
+    print(
+        f"K = {k} (success on {args.success_queries} queries, seed {seed}; auto would pick "
+        f"{result.k}) on {len(ds)} grasps, {args.encoding}: sweep {t_sweep:.0f} s, success "
+        f"{t_success:.0f} s -> {args.out}"
+    )
+    if args.plots is not None:
+        Path(args.plots).mkdir(parents=True, exist_ok=True)
+        written = [plot_sweep(result.sweep, Path(args.plots) / "k_sweep.png", k)]
+        written.append(
+            plot_slice(model, result.features, Path(args.plots) / "slice_xy.png", seed=args.seed)
+        )
+        print("plots: " + ", ".join(str(w) for w in written))
     return 0
 
 

@@ -1,7 +1,8 @@
 """``graspgmm demo``: the whole method on one bundled object, end to end, in a few minutes.
 
 1. generate Barrett grasps on a built-in object with the lattice generator (PyBullet);
-2. fit the grasp model (EM, K by cross-validation) and save it;
+2. fit the grasp model (EM; K by the success of planned grasps in the simulator on held-out
+   queries, as ``graspgmm fit`` does by default) and save it;
 3. plan random hand poses with the Rust planner, single calls and a batch;
 4. execute a few planned grasps in the simulator and render them;
 5. write ``report.md`` with the figures.
@@ -76,6 +77,8 @@ def run_demo(
     seed: int = 0,
     workers: int | None = None,
     progress: bool = True,
+    components: str = "success",
+    success_queries: int = 150,
 ) -> Path:
     """Run the demo and return the path of the report.
 
@@ -90,9 +93,18 @@ def run_demo(
     seed : int
         Seed of every stage.
     workers : int, optional
-        Generator processes (default: all cores).
+        Generator processes, and the success rule's (default: all cores).
+    components : str
+        ``"success"`` (default: K = 10..60 step 10, each K's planned grasps executed on
+        ``success_queries`` held-out queries, the geometry check on) or a likelihood rule of
+        :func:`graspgmm.fitting.choose_k` (K = 5..60 step 5).
+    success_queries : int
+        Queries per K with the success rule.
     """
+    import os
+
     from graspgmm import quality
+    from graspgmm.evaluation import SUCCESS_SEED, fit_model_by_success
     from graspgmm.fitting import fit_dataset, plot_slice, plot_sweep
     from graspgmm.generation import run
     from graspgmm.generation.lattice import LatticeTask
@@ -127,19 +139,31 @@ def run_demo(
 
     t1 = time.perf_counter()
     sha = hashlib.sha256(data_path.read_bytes()).hexdigest()
+    success = components == "success"
     fit = fit_dataset(
         ds,
-        components="auto",
-        k_range=(5, 60),
-        k_step=5,
+        components="auto" if success else components,
+        k_range=(10, 60) if success else (5, 60),
+        k_step=10 if success else 5,
         seed=seed,
         progress=progress,
         dataset_sha256=sha,
     )
+    model, k, rule, scores = fit.model, fit.k, fit.rule, {}
+    if success:
+        k, scores, model = fit_model_by_success(
+            fit,
+            data_path,
+            queries=success_queries,
+            seed=seed + SUCCESS_SEED,
+            workers=workers or os.cpu_count() or 1,
+            progress=progress,
+        )
+        rule = "success"
     model_path = out / "model.json"
-    fit.model.save(model_path)
-    plot_sweep(fit.sweep, out / "k_sweep.png", fit.k)
-    plot_slice(fit.model, fit.features, out / "model_slice.png")
+    model.save(model_path)
+    plot_sweep(fit.sweep, out / "k_sweep.png", k)
+    plot_slice(model, fit.features, out / "model_slice.png")
     t_fit = time.perf_counter() - t1
 
     planner = graspgmm.Planner.load(model_path)
@@ -178,11 +202,25 @@ def run_demo(
         "",
         "![training grasps](training_grasps.png)",
         "",
-        "## 2. Model (EM with k-means initialization, K by 5-fold cross-validation)",
+        "## 2. Model (EM with k-means initialization)",
         "",
-        f"K = {fit.k} (rule `{fit.rule}`), encoding `{fit.encoding}`, fitted in {t_fit:.0f} s. "
-        f"Model: `{model_path.name}`.",
+        f"K = {k} (rule `{rule}`), encoding `{fit.encoding}`, fitted in {t_fit:.0f} s. "
+        f"Model: `{model_path.name}`."
+        + (
+            f" K was chosen by the success of each K's planned grasps (geometry check on) in "
+            f"the simulator on {success_queries} held-out queries (seed {seed + SUCCESS_SEED}); "
+            f"the likelihood rule `auto` would pick K = {fit.k}."
+            if success
+            else ""
+        ),
         "",
+        *(
+            ["| K | success |", "|---|---|"]
+            + [f"| {kk} | {v:.1%} |" for kk, v in sorted(scores.items())]
+            + [""]
+            if success
+            else []
+        ),
         "![BIC and cross-validation](k_sweep.png)",
         "",
         "![a slice of the model](model_slice.png)",
@@ -219,13 +257,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--candidates", type=int, default=6000, help="lattice candidates (default 6000)")
     p.add_argument("--queries", type=int, default=2000, help="random hand poses to plan")
     p.add_argument("--seed", type=int, default=0, help="seed of every stage")
-    p.add_argument("--workers", type=int, default=None, help="generator processes (default: all)")
+    p.add_argument(
+        "--workers", type=int, default=None, help="simulator processes (default: all cores)"
+    )
+    p.add_argument(
+        "--components",
+        default="success",
+        choices=("success", "auto", "cv", "bic"),
+        help="K rule (default success, as graspgmm fit)",
+    )
+    p.add_argument(
+        "--success-queries",
+        type=int,
+        default=150,
+        help="success rule: held-out queries per K (default 150)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def run_cli(args: argparse.Namespace) -> int:
-    if args.candidates < 1 or args.queries < 1:
-        raise ValueError("--candidates and --queries must be positive")
+    if args.candidates < 1 or args.queries < 1 or args.success_queries < 1:
+        raise ValueError("--candidates, --queries and --success-queries must be positive")
     report = run_demo(
         args.out,
         object_name=args.object,
@@ -234,6 +286,8 @@ def run_cli(args: argparse.Namespace) -> int:
         seed=args.seed,
         workers=args.workers,
         progress=not args.no_progress,
+        components=args.components,
+        success_queries=args.success_queries,
     )
     print(f"report: {report}")
     return 0

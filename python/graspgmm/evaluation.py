@@ -38,13 +38,20 @@ Pipeline
    (nominal) pose, for both methods.
 
 Every per-query result depends only on ``seed`` and ``i``, never on the number of workers.
+
+The light path, :func:`planned_success`, runs steps 1, 2 and 4 for the planner's nominal
+grasps only, with the same code, so its success rate equals :func:`evaluate`'s on the same
+queries; :func:`success_scores` measures every K of a sweep with it, on one worker pool, to
+choose K by grasp success (:func:`fit_model_by_success`, ``graspgmm fit``'s default).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import hashlib
+import inspect
 import json
 import multiprocessing as mp
 import os
@@ -64,6 +71,8 @@ from graspgmm.argtypes import nonneg_int, positive_float, positive_int
 __all__ = [
     "EXEC_FIELDS",
     "PAPER_TABLE_I",
+    "PLANNED_OPTIONS",
+    "SUCCESS_SEED",
     "EvaluationError",
     "Executor",
     "NearestGraspBaseline",
@@ -71,10 +80,13 @@ __all__ = [
     "add_arguments",
     "evaluate",
     "find_dataset",
+    "fit_model_by_success",
     "object_noise",
     "perturb_hand_poses",
+    "planned_success",
     "run_cli",
     "sample_queries",
+    "stdout_to_stderr",
     "success_scores",
     "timing_stats",
     "write_report",
@@ -772,6 +784,190 @@ def _check_positive_int(name: str, v) -> int:
     return int(v)
 
 
+def _check_run_options(queries, workers, seed, sigma, max_penetration) -> tuple[int, int]:
+    """Validate the options every evaluation shares; returns ``(queries, workers)``."""
+    queries = _check_positive_int("queries", queries)
+    workers = _check_positive_int("workers", workers)
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise EvaluationError(f"seed must be a non-negative integer, got {seed!r}")
+    if not (np.isfinite(sigma) and sigma > 0):
+        raise EvaluationError(f"sigma must be a positive finite number, got {sigma}")
+    if not (np.isfinite(max_penetration) and max_penetration >= 0):
+        raise EvaluationError(f"max penetration must be finite and >= 0, got {max_penetration}")
+    return queries, workers
+
+
+def _load_inputs(model_path, dataset, model) -> tuple:
+    """The model (loaded unless given), its metadata, its training set and the set's path.
+
+    Raises
+    ------
+    EvaluationError
+        Missing or invalid model file, an in-memory model without its dataset, a dataset
+        that is not the model's (hash, hand).
+    """
+    from graspgmm.dataset import GraspDataset
+    from graspgmm.hands import get_hand
+
+    if model is None:
+        if model_path is None:
+            raise EvaluationError("no model: pass a model file or model=")
+        model_path = Path(model_path)
+        if not model_path.is_file():
+            raise EvaluationError(f"model file {model_path} does not exist")
+        try:
+            model = graspgmm.GmmModel.load(model_path)
+        except graspgmm.GraspGmmError as exc:
+            raise EvaluationError(f"cannot load the model {model_path}: {exc}") from None
+    elif dataset is None:
+        raise EvaluationError("an in-memory model needs its dataset")
+    meta = dict(model.metadata)
+    get_hand(str(meta.get("hand")))  # unknown hand: HandError (a ValueError) before any work
+    if dataset is None or model_path is not None:
+        ds_path = find_dataset(Path(model_path), meta, None if dataset is None else Path(dataset))
+    else:
+        ds_path = Path(dataset)
+    ds = GraspDataset.load(ds_path)
+    if ds.metadata.get("hand") != meta.get("hand"):
+        raise EvaluationError(
+            f"the model is for hand {meta.get('hand')!r}, its dataset for "
+            f"{ds.metadata.get('hand')!r}"
+        )
+    return model, meta, ds, ds_path
+
+
+def _with_geometry(models: list, metadata: dict, check_geometry: bool) -> list:
+    """``models``, each with a geometry section when the check is on (from the dataset's hand
+    and object, built once, for the models that have none)."""
+    if not check_geometry or all(m.geometry is not None for m in models):
+        return list(models)
+    from graspgmm.geometry import geometry_for_metadata
+
+    try:
+        geom = geometry_for_metadata(metadata)
+        return [m if m.geometry is not None else m.with_geometry(geom) for m in models]
+    except (graspgmm.GraspGmmError, ValueError) as exc:
+        raise EvaluationError(
+            f"cannot attach the hand and object geometry for the check: {exc} "
+            "(evaluate with --no-check to skip it)"
+        ) from None
+
+
+def _make_planner(
+    model, sigma, check_geometry, max_attempts, max_penetration, backoff_steps
+) -> graspgmm.Planner:
+    """The planner of an evaluation (validates the fallback options)."""
+    for name, v, hi in (("max_attempts", max_attempts, 16), ("backoff_steps", backoff_steps, 8)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or not 0 <= v <= hi:
+            raise EvaluationError(f"{name} must be an integer in 0..{hi}, got {v!r}")
+    if max_attempts < 1:
+        raise EvaluationError("max_attempts must be at least 1")
+    return graspgmm.Planner(
+        model,
+        sigma=float(sigma),
+        check_geometry=bool(check_geometry),
+        max_attempts=int(max_attempts),
+        max_penetration=float(max_penetration),
+        backoff_steps=int(backoff_steps),
+    )
+
+
+def _plan(planner, q_poses: np.ndarray) -> tuple:
+    """One ``plan_batch`` with the object at the origin: ``(batch, poses, joints)``."""
+    batch = planner.plan_batch(q_poses, _IDENTITY)
+    return batch, np.asarray(batch.hand_pose), np.asarray(batch.joints)
+
+
+_COL = {k: i for i, k in enumerate(EXEC_FIELDS)}
+
+
+def _success(r: np.ndarray) -> np.ndarray:
+    """Rows of :func:`execute_all` that pass all three criteria, shape (N,) bool."""
+    return (r[:, 0] > 0) & (r[:, 1] > 0) & (r[:, 2] > 0)
+
+
+def _rate(x: np.ndarray) -> float:
+    return float(np.mean(x))
+
+
+#: Summary fields of :func:`_plan_summary` that open :func:`evaluate`'s summary, and those of
+#: the geometry check.
+_HEAD_FIELDS = (
+    "hand",
+    "object",
+    "queries",
+    "components",
+    "training_size",
+    "encoding",
+    "sigma",
+    "seed",
+    "success_rate",
+    "force_closure_rate",
+    "collision_free_rate",
+    "feasible_rate",
+    "projected_rate",
+)
+_CHECK_FIELDS = (
+    "check_geometry",
+    "max_attempts",
+    "backoff_steps",
+    "planner_collision_free_rate",
+    "fallback_rate",
+)
+
+
+def _plan_summary(
+    model, meta: dict, ds, ds_path: Path, plan_nom: np.ndarray, batch, planner, **opts
+) -> dict:
+    """The planner's fields of a summary, shared by :func:`evaluate` and
+    :func:`planned_success` (``opts``: queries, sigma, seed, max_attempts, backoff_steps,
+    max_penetration, min_distance, max_distance)."""
+    ok = _success(plan_nom)
+    return {
+        "hand": str(meta.get("hand")),
+        "object": str(meta.get("object")),
+        "queries": int(opts["queries"]),
+        "components": int(model.n_components),
+        "training_size": int(meta.get("training_size", len(ds))),
+        "encoding": model.orientation_encoding,
+        "sigma": float(opts["sigma"]),
+        "seed": int(opts["seed"]),
+        "success_rate": _rate(ok),
+        "force_closure_rate": _rate(plan_nom[:, _COL["force_closure"]] > 0),
+        "collision_free_rate": _rate(plan_nom[:, _COL["collision_free"]] > 0),
+        "feasible_rate": _rate(plan_nom[:, _COL["feasible"]] > 0),
+        "projected_rate": _rate(np.asarray(batch.projected)),
+        "quality_train_mean": float(np.mean(ds.epsilon)),
+        "quality_result_mean": float(np.mean(plan_nom[ok, _COL["epsilon"]])) if ok.any() else None,
+        "check_geometry": bool(planner.checks_geometry),
+        "max_attempts": int(opts["max_attempts"]),
+        "backoff_steps": int(opts["backoff_steps"]),
+        "planner_collision_free_rate": _rate(np.asarray(batch.collision_free))
+        if batch.checked
+        else None,
+        "fallback_rate": _rate(np.asarray(batch.attempts) > 1) if batch.checked else None,
+        "max_penetration_m": float(opts["max_penetration"]),
+        "query_distance_m": [float(opts["min_distance"]), float(opts["max_distance"])],
+        "dataset": str(ds_path),
+    }
+
+
+def _plan_per_query(q_poses, q_dist, batch, p_pose, p_joints, plan_nom) -> dict:
+    """The planner's per-query arrays, shared by :func:`evaluate` and
+    :func:`planned_success`."""
+    return {
+        "query_pose": q_poses,
+        "query_distance": q_dist,
+        "plan_pose": p_pose,
+        "plan_joints": p_joints,
+        "projected": np.asarray(batch.projected),
+        "mahalanobis": np.asarray(batch.mahalanobis),
+        "plan_clearance": np.asarray(batch.clearance),
+        "plan_attempts": np.asarray(batch.attempts),
+        "plan": plan_nom,
+    }
+
+
 def evaluate(
     model_path: str | os.PathLike,
     *,
@@ -832,63 +1028,12 @@ def evaluate(
         ``summary`` (the JSON fields), ``per_query`` (dict of arrays, shape (queries, ...)),
         ``spec`` (:class:`ExecutorSpec`) and ``renders`` data.
     """
-    from graspgmm.dataset import GraspDataset
-
-    queries = _check_positive_int("queries", queries)
-    workers = _check_positive_int("workers", workers)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise EvaluationError(f"seed must be a non-negative integer, got {seed!r}")
-    if not (np.isfinite(sigma) and sigma > 0):
-        raise EvaluationError(f"sigma must be a positive finite number, got {sigma}")
-    if not (np.isfinite(max_penetration) and max_penetration >= 0):
-        raise EvaluationError(f"max penetration must be finite and >= 0, got {max_penetration}")
-    if model is None:
-        model_path = Path(model_path)
-        if not model_path.is_file():
-            raise EvaluationError(f"model file {model_path} does not exist")
-        try:
-            model = graspgmm.GmmModel.load(model_path)
-        except graspgmm.GraspGmmError as exc:
-            raise EvaluationError(f"cannot load the model {model_path}: {exc}") from None
-    elif dataset is None:
-        raise EvaluationError("an in-memory model needs its dataset")
-    meta = dict(model.metadata)
-    from graspgmm.hands import get_hand
-
-    get_hand(str(meta.get("hand")))  # unknown hand: HandError (a ValueError) before any work
-    if dataset is None or model_path is not None:
-        ds_path = find_dataset(Path(model_path), meta, None if dataset is None else Path(dataset))
-    else:
-        ds_path = Path(dataset)
-    ds = GraspDataset.load(ds_path)
-    if ds.metadata.get("hand") != meta.get("hand"):
-        raise EvaluationError(
-            f"the model is for hand {meta.get('hand')!r}, its dataset for "
-            f"{ds.metadata.get('hand')!r}"
-        )
+    queries, workers = _check_run_options(queries, workers, seed, sigma, max_penetration)
+    model, meta, ds, ds_path = _load_inputs(model_path, dataset, model)
     noise = object_noise(queries, seed, noise_pos, noise_rot_deg)
-    if check_geometry and model.geometry is None:
-        from graspgmm.geometry import geometry_for_metadata
-
-        try:
-            model = model.with_geometry(geometry_for_metadata(ds.metadata))
-        except (graspgmm.GraspGmmError, ValueError) as exc:
-            raise EvaluationError(
-                f"cannot attach the hand and object geometry for the check: {exc} "
-                "(evaluate with --no-check to skip it)"
-            ) from None
-    for name, v, hi in (("max_attempts", max_attempts, 16), ("backoff_steps", backoff_steps, 8)):
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or not 0 <= v <= hi:
-            raise EvaluationError(f"{name} must be an integer in 0..{hi}, got {v!r}")
-    if max_attempts < 1:
-        raise EvaluationError("max_attempts must be at least 1")
-    planner = graspgmm.Planner(
-        model,
-        sigma=float(sigma),
-        check_geometry=bool(check_geometry),
-        max_attempts=int(max_attempts),
-        max_penetration=float(max_penetration),
-        backoff_steps=int(backoff_steps),
+    (model,) = _with_geometry([model], ds.metadata, check_geometry)
+    planner = _make_planner(
+        model, sigma, check_geometry, max_attempts, max_penetration, backoff_steps
     )
     if isinstance(lift_queries, bool) or not isinstance(lift_queries, int | np.integer):
         raise EvaluationError(f"lift_queries must be an integer >= 0, got {lift_queries!r}")
@@ -905,8 +1050,7 @@ def evaluate(
     t_queries = time.perf_counter() - t0
 
     # Planning: one batch for the execution, then single calls for the timing.
-    batch = planner.plan_batch(q_poses, _IDENTITY)
-    p_pose, p_joints = np.asarray(batch.hand_pose), np.asarray(batch.joints)
+    batch, p_pose, p_joints = _plan(planner, q_poses)
     ident = _IDENTITY.copy()
     for k in range(min(50, queries)):  # warm caches before timing
         planner.plan(q_poses[k], ident)
@@ -952,46 +1096,39 @@ def evaluate(
     n = queries
     plan_nom, plan_rob, base_rob = rows[:n], rows[n : 2 * n], rows[2 * n : 3 * n]
     base_nom = rows[3 * n :][inv]
-    col = {k: i for i, k in enumerate(EXEC_FIELDS)}
+    col = _COL
+    success, rate = _success, _rate
 
-    def success(r: np.ndarray) -> np.ndarray:
-        return (r[:, 0] > 0) & (r[:, 1] > 0) & (r[:, 2] > 0)
-
-    def rate(x: np.ndarray) -> float:
-        return float(np.mean(x))
-
-    ok = success(plan_nom)
+    ps = _plan_summary(
+        model,
+        meta,
+        ds,
+        ds_path,
+        plan_nom,
+        batch,
+        planner,
+        queries=n,
+        sigma=sigma,
+        seed=seed,
+        max_attempts=max_attempts,
+        backoff_steps=backoff_steps,
+        max_penetration=max_penetration,
+        min_distance=min_distance,
+        max_distance=max_distance,
+    )
     mv_p, mv_a = hand_motion(q_poses, p_pose)
     bm_p, bm_a = hand_motion(q_poses, ds.hand_pose[b_idx])
     pkey = (str(meta.get("hand")), str(meta.get("object")))
     summary = {
-        "hand": str(meta.get("hand")),
-        "object": str(meta.get("object")),
-        "queries": n,
-        "components": int(model.n_components),
-        "training_size": int(meta.get("training_size", len(ds))),
-        "encoding": model.orientation_encoding,
-        "sigma": float(sigma),
-        "seed": int(seed),
-        "success_rate": rate(ok),
-        "force_closure_rate": rate(plan_nom[:, col["force_closure"]] > 0),
-        "collision_free_rate": rate(plan_nom[:, col["collision_free"]] > 0),
-        "feasible_rate": rate(plan_nom[:, col["feasible"]] > 0),
-        "projected_rate": rate(np.asarray(batch.projected)),
+        **{k: ps[k] for k in _HEAD_FIELDS},
         "lift_rate": rate(plan_nom[:n_lift, col["lift"]] > 0) if n_lift else None,
         "lift_queries": n_lift,
         "lift_mass_kg": float(lift_mass),
-        "quality_train_mean": float(np.mean(ds.epsilon)),
-        "quality_result_mean": float(np.mean(plan_nom[ok, col["epsilon"]])) if ok.any() else None,
+        "quality_train_mean": ps["quality_train_mean"],
+        "quality_result_mean": ps["quality_result_mean"],
         "plan_time_us": timing_stats(plan_ns),
         "plan_time_core_us": timing_stats(core_ns),
-        "check_geometry": bool(planner.checks_geometry),
-        "max_attempts": int(max_attempts),
-        "backoff_steps": int(backoff_steps),
-        "planner_collision_free_rate": rate(np.asarray(batch.collision_free))
-        if batch.checked
-        else None,
-        "fallback_rate": rate(np.asarray(batch.attempts) > 1) if batch.checked else None,
+        **{k: ps[k] for k in _CHECK_FIELDS},
         "robust_success_rate": rate(success(plan_rob)),
         "robust_force_closure_rate": rate(plan_rob[:, col["force_closure"]] > 0),
         "robust_collision_free_rate": rate(plan_rob[:, col["collision_free"]] > 0),
@@ -1001,8 +1138,8 @@ def evaluate(
         },
         "memory_bytes": model_nbytes(model),
         "noise": {"position_sigma_m": float(noise_pos), "rotation_sigma_deg": float(noise_rot_deg)},
-        "max_penetration_m": float(max_penetration),
-        "query_distance_m": [float(min_distance), float(max_distance)],
+        "max_penetration_m": ps["max_penetration_m"],
+        "query_distance_m": ps["query_distance_m"],
         "baseline": {
             "method": "nearest training grasp (k-d tree, normalized query dims)",
             "success_rate": rate(success(base_nom)),
@@ -1025,7 +1162,7 @@ def evaluate(
             "distinct_grasps": len(uniq),
         },
         "paper": None,
-        "dataset": str(ds_path),
+        "dataset": ps["dataset"],
         "seconds": {
             "queries": t_queries,
             "execution": t_exec,
@@ -1045,18 +1182,13 @@ def evaluate(
             "time_var_ms": t[6],
         }
     n_all = rows.shape[1] - len(EXEC_FIELDS)
+    pq = _plan_per_query(q_poses, q_dist, batch, p_pose, p_joints, plan_nom)
     per_query = {
-        "query_pose": q_poses,
-        "query_distance": q_dist,
-        "plan_pose": p_pose,
-        "plan_joints": p_joints,
-        "projected": np.asarray(batch.projected),
-        "mahalanobis": np.asarray(batch.mahalanobis),
+        **{k: pq[k] for k in ("query_pose", "query_distance", "plan_pose", "plan_joints")},
+        **{k: pq[k] for k in ("projected", "mahalanobis")},
         "plan_time_us": plan_ns / 1e3,
         "plan_time_core_us": core_ns / 1e3,
-        "plan_clearance": np.asarray(batch.clearance),
-        "plan_attempts": np.asarray(batch.attempts),
-        "plan": plan_nom,
+        **{k: pq[k] for k in ("plan_clearance", "plan_attempts", "plan")},
         "plan_robust": plan_rob,
         "baseline_index": b_idx,
         "baseline": base_nom,
@@ -1070,8 +1202,178 @@ def evaluate(
     return {"summary": summary, "per_query": per_query, "spec": spec}
 
 
+#: Options of :func:`planned_success` (and of :func:`success_scores`, which passes them on).
+PLANNED_OPTIONS = (
+    "queries",
+    "seed",
+    "sigma",
+    "workers",
+    "max_penetration",
+    "min_distance",
+    "max_distance",
+    "progress",
+    "check_geometry",
+    "max_attempts",
+    "backoff_steps",
+)
+
+
+def planned_success(
+    model_path: str | os.PathLike | None = None,
+    *,
+    dataset: str | os.PathLike | None = None,
+    queries: int = 300,
+    seed: int = 0,
+    sigma: float = 1.0,
+    workers: int = 1,
+    max_penetration: float = DEFAULT_MAX_PENETRATION,
+    min_distance: float = DEFAULT_MIN_DISTANCE,
+    max_distance: float = DEFAULT_MAX_DISTANCE,
+    progress: bool = True,
+    model=None,
+    check_geometry: bool = True,
+    max_attempts: int = 4,
+    backoff_steps: int = 0,
+) -> dict:
+    """The light evaluation: plan the queries and execute only the planner's nominal grasps.
+
+    The same queries, planner, :class:`Executor` and criteria as :func:`evaluate` (the
+    geometry check on by default), without the timings, the baseline, the object-pose noise
+    and the lift test: a quarter or less of :func:`evaluate`'s executions. With the same
+    arguments, ``success_rate`` and every planner field equal :func:`evaluate`'s exactly
+    (tested). Used to choose K by grasp success (:func:`success_scores`).
+
+    Parameters
+    ----------
+    model_path, dataset, model
+        As in :func:`evaluate`.
+    queries, seed, sigma, workers, max_penetration, min_distance, max_distance, progress
+        As in :func:`evaluate`; ``queries`` defaults to 300.
+    check_geometry, max_attempts, backoff_steps
+        As in :func:`evaluate`.
+
+    Returns
+    -------
+    dict
+        ``summary`` (evaluate's planner fields: ``success_rate``, the per-criterion rates,
+        ``projected_rate``, ``quality_result_mean``, the check's fields, ``seconds``),
+        ``per_query`` (query and plan arrays, ``plan``: the executions, as in
+        :func:`evaluate`) and ``spec``.
+
+    Raises
+    ------
+    EvaluationError
+        Bad options or files, as :func:`evaluate`.
+    """
+    queries, workers = _check_run_options(queries, workers, seed, sigma, max_penetration)
+    model, _, ds, ds_path = _load_inputs(model_path, dataset, model)
+    return _planned_runs(
+        [model],
+        ds,
+        ds_path,
+        queries=queries,
+        seed=seed,
+        sigma=sigma,
+        workers=workers,
+        max_penetration=max_penetration,
+        min_distance=min_distance,
+        max_distance=max_distance,
+        progress=progress,
+        check_geometry=check_geometry,
+        max_attempts=max_attempts,
+        backoff_steps=backoff_steps,
+    )[0]
+
+
+def _planned_runs(
+    models: list, ds, ds_path: Path, *, queries: int, workers: int, progress: bool, **opts
+) -> list[dict]:
+    """:func:`planned_success` of several models of one dataset on the same queries.
+
+    The queries are sampled once and every model's grasps go through one :func:`execute_all`
+    (one worker pool, one progress bar); an execution depends only on its pose and joints,
+    so each result equals a separate :func:`planned_success` call.
+    """
+    check = opts["check_geometry"]
+    models = _with_geometry(models, ds.metadata, check)
+    planners = [
+        _make_planner(
+            m,
+            opts["sigma"],
+            check,
+            opts["max_attempts"],
+            opts["max_penetration"],
+            opts["backoff_steps"],
+        )
+        for m in models
+    ]
+    spec = ExecutorSpec.from_metadata(ds.metadata, opts["max_penetration"])
+    ex = Executor(spec)
+    try:
+        t0 = time.perf_counter()
+        q_poses, q_dist = sample_queries(
+            ex.obj,
+            queries,
+            opts["seed"],
+            min_distance=opts["min_distance"],
+            max_distance=opts["max_distance"],
+        )
+        t_queries = time.perf_counter() - t0
+        plans = [_plan(p, q_poses) for p in planners]
+        t1 = time.perf_counter()
+        ks = ",".join(str(m.n_components) for m in models)
+        rows = execute_all(
+            spec,
+            np.concatenate([p[1] for p in plans]),
+            np.concatenate([p[2] for p in plans]),
+            workers,
+            progress,
+            f"{spec.hand}/{ex.obj.name} K={ks}"
+            if len(models) > 1
+            else f"{spec.hand}/{ex.obj.name}",
+            ex,
+        )
+        t_exec = time.perf_counter() - t1
+    finally:
+        ex.scene.close()
+    out = []
+    for j, (model, planner, (batch, p_pose, p_joints)) in enumerate(
+        zip(models, planners, plans, strict=True)
+    ):
+        plan_nom = rows[j * queries : (j + 1) * queries]
+        summary = _plan_summary(
+            model,
+            dict(model.metadata),
+            ds,
+            ds_path,
+            plan_nom,
+            batch,
+            planner,
+            queries=queries,
+            **opts,
+        )
+        summary["seconds"] = {
+            "queries": t_queries,
+            "execution": t_exec / len(models),
+            "executions": queries,
+            "workers": workers,
+        }
+        pq = _plan_per_query(q_poses, q_dist, batch, p_pose, p_joints, plan_nom)
+        pq["n_all"] = rows.shape[1] - len(EXEC_FIELDS)
+        out.append({"summary": summary, "per_query": pq, "spec": spec})
+    return out
+
+
+#: Seed offset of the queries that choose K by success (``graspgmm fit``, ``graspgmm table``):
+#: K is never chosen on the final evaluation's queries (seed 0 by default).
+SUCCESS_SEED = 7919
+
+
 def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, float]:
     """Planned-grasp success per K of a sweep, for ``choose_k(sweep, "scores", scores=...)``.
+
+    Every K's model (:meth:`~graspgmm.fitting.FitResult.model_for`) is measured by the light
+    path, :func:`planned_success`, on the same queries; all executions run in one pool.
 
     Parameters
     ----------
@@ -1081,21 +1383,84 @@ def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, flo
     ks : iterable of int, optional
         Default: every K of the sweep.
     **kwargs
-        Passed to :func:`evaluate` (``queries``, ``seed``, ``workers``, ...). Use a seed
-        other than the one of the final report, so that K is not chosen on the test queries.
+        Options of :func:`planned_success` (:data:`PLANNED_OPTIONS`: ``queries``, ``seed``,
+        ``sigma``, ``workers``, ``check_geometry``, ...). ``seed`` defaults to
+        :data:`SUCCESS_SEED`, not :func:`evaluate`'s 0, so that K is not chosen on the
+        final report's queries; ``progress`` defaults to False.
 
     Returns
     -------
     dict of int to float
+
+    Raises
+    ------
+    EvaluationError
+        Unknown options, an empty ``ks``, a K the sweep did not fit, bad option values.
     """
-    ks = fit_result.fits.ks.tolist() if ks is None else list(ks)
-    kwargs.setdefault("progress", False)
-    return {
-        int(k): evaluate(None, model=fit_result.model_for(int(k)), dataset=dataset_path, **kwargs)[
-            "summary"
-        ]["success_rate"]
-        for k in ks
+    unknown = sorted(set(kwargs) - set(PLANNED_OPTIONS))
+    if unknown:
+        raise EvaluationError(
+            f"success_scores: unknown option(s) {', '.join(unknown)}; known: "
+            + ", ".join(PLANNED_OPTIONS)
+        )
+    fits = fit_result.fits
+    ks = fits.ks.tolist() if ks is None else list(dict.fromkeys(int(k) for k in ks))
+    if not ks:
+        raise EvaluationError("success_scores: no K to evaluate")
+    missing = sorted(set(ks) - set(fits.ks.tolist()))
+    if missing:
+        raise EvaluationError(
+            f"success_scores: K = {missing} not fitted (the sweep has {fits.ks.tolist()})"
+        )
+    sig = inspect.signature(planned_success).parameters
+    opts = {k: sig[k].default for k in PLANNED_OPTIONS}
+    opts.update(seed=SUCCESS_SEED, progress=False)
+    opts.update(kwargs)
+    queries, workers = _check_run_options(
+        opts["queries"], opts["workers"], opts["seed"], opts["sigma"], opts["max_penetration"]
+    )
+    opts.update(queries=queries, workers=workers)
+    models = [fit_result.model_for(k) for k in ks]
+    _, _, ds, ds_path = _load_inputs(None, dataset_path, models[0])
+    runs = _planned_runs(models, ds, ds_path, **opts)
+    return {k: r["summary"]["success_rate"] for k, r in zip(ks, runs, strict=True)}
+
+
+def fit_model_by_success(fit_result, dataset_path, **kwargs) -> tuple:
+    """Choose K of a sweep by :func:`success_scores` and export that K's model.
+
+    The model's metadata get ``k_rule = "success"`` and ``k_success``: the queries, the seed,
+    the K evaluated, their success rates and the K the likelihood rule of the fit picked.
+
+    Parameters
+    ----------
+    fit_result : graspgmm.fitting.FitResult
+        A sweep (:func:`graspgmm.fitting.fit_dataset` with a rule, not an explicit K).
+    dataset_path : path
+    **kwargs
+        Passed to :func:`success_scores` (``ks`` and the options of :func:`planned_success`).
+
+    Returns
+    -------
+    k : int
+    scores : dict of int to float
+    model : graspgmm.GmmModel
+    """
+    from graspgmm.fitting import choose_k
+
+    if fit_result.sweep is None:
+        raise EvaluationError("choosing K by success needs a sweep, not an explicit K")
+    scores = success_scores(fit_result, dataset_path, **kwargs)
+    k = choose_k(fit_result.sweep, "scores", scores=scores)
+    sig = inspect.signature(planned_success).parameters
+    fit_result.base_metadata["k_success"] = {
+        "queries": int(kwargs.get("queries", sig["queries"].default)),
+        "seed": int(kwargs.get("seed", SUCCESS_SEED)),
+        "ks": sorted(scores),
+        "success": [float(scores[kk]) for kk in sorted(scores)],
+        "k_likelihood": int(fit_result.k),
     }
+    return k, scores, fit_result.model_for(k, rule="success")
 
 
 # ---------------------------------------------------------------- report
@@ -1403,23 +1768,31 @@ def _flush_c_stdout() -> None:
         pass
 
 
-def run_cli(args: argparse.Namespace) -> int:
-    """The ``graspgmm evaluate`` handler.
-
-    While it runs, file descriptor 1 points at stderr: PyBullet prints a banner from C, which
-    would otherwise land in the middle of ``--json`` output. The result goes to the original
-    stdout.
-    """
+@contextlib.contextmanager
+def stdout_to_stderr():
+    """Context: file descriptor 1 points at stderr, so that PyBullet's banner (printed from C)
+    does not land in a command's output; restored, with C's buffers flushed, on exit."""
     sys.stdout.flush()
     real_stdout = os.dup(1)
     os.dup2(2, 1)
     try:
-        text = _run(args)
+        yield
     finally:
         sys.stdout.flush()
         _flush_c_stdout()
         os.dup2(real_stdout, 1)
         os.close(real_stdout)
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    """The ``graspgmm evaluate`` handler.
+
+    While it runs, file descriptor 1 points at stderr (:func:`stdout_to_stderr`): PyBullet
+    prints a banner from C, which would otherwise land in the middle of ``--json`` output. The
+    result goes to the original stdout.
+    """
+    with stdout_to_stderr():
+        text = _run(args)
     print(text)
     return 0
 

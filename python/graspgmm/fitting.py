@@ -43,9 +43,11 @@ See :func:`choose_k`. In short: BIC's argmin is reported, as in the paper, but n
 rule ``"auto"`` takes the largest K whose 5-fold CV held-out log-likelihood is within one
 standard error of the best CV score: CV guards against over-fitting, and among models CV cannot
 tell apart we prefer the larger one, because planned-grasp success kept rising with K. The
-final arbiter should be grasp success on held-out queries in the simulator (issue 6); its hook
-is ``choose_k(result.sweep, "scores", scores={K: success})`` over the models of the sweep
-(:meth:`FitResult.model_for`).
+final arbiter is grasp success on held-out queries in the simulator: ``choose_k(result.sweep,
+"scores", scores={K: success})`` over the models of the sweep (:meth:`FitResult.model_for`),
+with the scores of :func:`graspgmm.evaluation.success_scores`. ``graspgmm fit`` does this by
+default (``--components success``, :func:`graspgmm.evaluation.fit_model_by_success`); this
+module itself runs no simulation.
 """
 
 from __future__ import annotations
@@ -671,7 +673,8 @@ def _parse_components(components: str | int) -> tuple[str, int | None]:
         return components, None
     else:
         raise FittingError(
-            f"--components must be auto, cv, bic or a positive integer, got {components!r}"
+            f"--components must be auto, cv, bic or a positive integer (graspgmm fit also "
+            f"takes success), got {components!r}"
         )
     if k < 1:
         raise FittingError(f"the number of components must be >= 1, got {k}")
