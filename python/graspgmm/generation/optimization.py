@@ -144,10 +144,11 @@ class NlpSettings:
         Not in the paper. When set, the palm stays within this angle (deg) of its
         starting direction from the object's centre, so that each start yields the
         optimum of its own region of the space rather than falling into the few deepest
-        basins (with it off, 1,091 cylinder grasps from 1,500 starts had 11 distinct
-        torque optima, copies of each other about the axis). Measured on 40 cylinder
-        starts at 25 deg: 10 distinct optima among 23 verified grasps against 7 among 30,
-        at twice the median CPU time; so it is off by default.
+        basins (with it off, the 1,013 cylinder grasps of 1,500 starts are 14 distinct
+        optima modulo the axis symmetry, :func:`distinct_optima`). Measured on the first
+        200 starts at 25 deg: cylinder 29 distinct optima among 128 verified grasps against
+        12 among 141, cuboid 73 among 104 against 41 among 114 (docs/icub-generation.md);
+        off by default, to keep the paper's formulation. CLI: ``--palm-cone-deg``.
     """
 
     mu: float = 1.0
