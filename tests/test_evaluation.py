@@ -185,6 +185,7 @@ def _strip(summary):
     s = json.loads(json.dumps(summary))
     for part in (s, s["baseline"]):
         part.pop("plan_time_us")
+    s.pop("plan_time_core_us")
     s.pop("seconds")
     return s
 
