@@ -34,13 +34,13 @@ Outputs
 
 Duration
 --------
-Per-row wall times are measured and written into the table. With the defaults on this
-project's shared 2-core machine, one worker: Barrett generation 1-3 min per row, the
-success-based K choice about 16 x (300 queries ≈ 1,000 executions ≈ 15 s) ≈ 4-5 min per
-row, each 3,000-query evaluation about 2 min; the iCub rows are dominated by IPOPT (≈ 20-30
-min for 1,500 starts on 2 workers) and by iCub executions (≈ 0.4 s each, ≈ 1 h per 3,000-query
-evaluation on one worker). :func:`estimate_full_seconds` extrapolates measured rows to the
-default settings.
+Per-row wall times are measured and written into the table, and
+:func:`estimate_full_seconds` extrapolates them to the default settings. Measured on this
+project's shared 2-core machine, one worker, load average 3-5 (docs/results.md): a Barrett row
+at 1,000 queries and the K choice on 200 queries x 8 K takes 5-9 min, plus 1.5-6 min for the
+check-on evaluation; extrapolated to the defaults, 19-39 min per Barrett row, about 3.4 h for
+the seven Barrett rows. An iCub row (IPOPT at ≈ 1-2 s per start, executions at ≈ 0.4 s each)
+extrapolates to 3.5-5.5 h, so the whole table takes about 12-14 h on one worker.
 """
 
 from __future__ import annotations
