@@ -862,12 +862,15 @@ def _make_planner(
             raise EvaluationError(f"{name} must be an integer in 0..{hi}, got {v!r}")
     if max_attempts < 1:
         raise EvaluationError("max_attempts must be at least 1")
+    # The planner's check is twice as strict as the judge: the exported hulls may lie up to about
+    # 0.5 mm inside the true shapes (docs/geometry-format.md); on the iCub cylinder this raised
+    # PyBullet's collision-free rate of checked plans from 82% to 99% (docs/results.md).
     return graspgmm.Planner(
         model,
         sigma=float(sigma),
         check_geometry=bool(check_geometry),
         max_attempts=int(max_attempts),
-        max_penetration=float(max_penetration),
+        max_penetration=0.5 * float(max_penetration),
         backoff_steps=int(backoff_steps),
     )
 

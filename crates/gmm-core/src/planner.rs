@@ -69,8 +69,9 @@ pub struct PlannerConfig {
     /// Tries per query, `1..=MAX_ATTEMPTS`: the paper's plan, then projections onto the
     /// next-nearest components in Mahalanobis order. Default 4.
     pub max_attempts: usize,
-    /// Penetration (m) up to which a placement still counts as collision-free. Default 1 mm, the
-    /// evaluator's threshold.
+    /// Penetration (m) up to which a placement still counts as collision-free. Default 0.5 mm:
+    /// half the evaluator's 1 mm, leaving room for the exported hulls, which may lie up to
+    /// about 0.5 mm inside the true shapes (`docs/geometry-format.md`).
     pub max_penetration: f64,
     /// Clearances are measured exactly up to this distance (m) and reported as this value beyond
     /// it; a larger horizon costs more distance queries. Default 5 mm.
@@ -89,7 +90,7 @@ impl Default for PlannerConfig {
             sigma: 1.0,
             check_geometry: true,
             max_attempts: 4,
-            max_penetration: 1e-3,
+            max_penetration: 5e-4,
             clearance_horizon: 5e-3,
             backoff_steps: 0,
             backoff_margin: 2e-3,

@@ -46,7 +46,7 @@ fn reported_clearance_matches_an_independent_check_of_the_returned_placement() {
         let joints = ws.joints().to_vec();
         let again = p.check_placement(&g.hand_pose, &joints, &mut ws2).unwrap();
         assert!((again - c.clearance).abs() < 1e-9, "{again} vs {}", c.clearance);
-        assert_eq!(c.collision_free, c.clearance >= -1e-3);
+        assert_eq!(c.collision_free, c.clearance >= -5e-4);
         assert!(c.checks <= 4 * 2 && c.attempt <= 4 && c.attempt >= 1);
         for (a, b) in ws.fingertip_distances().iter().zip(ws2.fingertip_distances()) {
             assert!((a - b).abs() < 1e-9);
@@ -117,7 +117,7 @@ fn backoff_moves_the_palm_along_its_approach_axis() {
     .unwrap();
     let mut wu = Workspace::new(&unchecked);
     let mut seen = 0;
-    for h in poses(300, 9) {
+    for h in poses(1500, 9) {
         let g = p.plan(&h, &OBJECT, &mut ws).unwrap();
         let c = g.check.unwrap();
         if c.backoff == 0.0 {

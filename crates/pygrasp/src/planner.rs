@@ -284,7 +284,7 @@ impl PyPlanner {
     /// approach axis (`backoff_margin` m beyond the depth). Clearances are measured up to
     /// `clearance_horizon` (m).
     #[new]
-    #[pyo3(signature = (model, sigma=1.0, *, check_geometry=true, max_attempts=4, max_penetration=1e-3, clearance_horizon=5e-3, backoff_steps=0, backoff_margin=2e-3))]
+    #[pyo3(signature = (model, sigma=1.0, *, check_geometry=true, max_attempts=4, max_penetration=5e-4, clearance_horizon=5e-3, backoff_steps=0, backoff_margin=2e-3))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -311,7 +311,7 @@ impl PyPlanner {
 
     /// Loads a model file and precomputes a planner for it (keywords as for the constructor).
     #[staticmethod]
-    #[pyo3(signature = (path, sigma=1.0, *, check_geometry=true, max_attempts=4, max_penetration=1e-3, clearance_horizon=5e-3, backoff_steps=0, backoff_margin=2e-3))]
+    #[pyo3(signature = (path, sigma=1.0, *, check_geometry=true, max_attempts=4, max_penetration=5e-4, clearance_horizon=5e-3, backoff_steps=0, backoff_margin=2e-3))]
     #[allow(clippy::too_many_arguments)]
     fn load(
         py: Python<'_>,
