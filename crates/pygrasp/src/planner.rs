@@ -257,6 +257,28 @@ fn with_pose<R>(obj: &Bound<'_, PyAny>, name: &str, f: impl FnOnce(&[f64]) -> Py
     f(&data)
 }
 
+/// The constructor's keywords as the core's config (validated by `Planner::with_config`).
+#[allow(clippy::too_many_arguments)]
+fn planner_config(
+    sigma: f64,
+    check_geometry: bool,
+    max_attempts: usize,
+    max_penetration: f64,
+    clearance_horizon: f64,
+    backoff_steps: usize,
+    backoff_margin: f64,
+) -> PlannerConfig {
+    PlannerConfig {
+        sigma,
+        check_geometry,
+        max_attempts,
+        max_penetration,
+        clearance_horizon,
+        backoff_steps,
+        backoff_margin,
+    }
+}
+
 impl PyPlanner {
     fn workspace(&self) -> MutexGuard<'_, Workspace> {
         // A panic cannot leave a workspace half-written in a way that matters: it is scratch.
@@ -297,7 +319,7 @@ impl PyPlanner {
         backoff_steps: usize,
         backoff_margin: f64,
     ) -> PyResult<Self> {
-        let config = PlannerConfig {
+        let config = planner_config(
             sigma,
             check_geometry,
             max_attempts,
@@ -305,7 +327,7 @@ impl PyPlanner {
             clearance_horizon,
             backoff_steps,
             backoff_margin,
-        };
+        );
         Self::build(py, model.inner.clone(), config)
     }
 
@@ -325,7 +347,7 @@ impl PyPlanner {
         backoff_margin: f64,
     ) -> PyResult<Self> {
         let model = gmm_core::GmmModel::load(path).map_err(model_error)?;
-        let config = PlannerConfig {
+        let config = planner_config(
             sigma,
             check_geometry,
             max_attempts,
@@ -333,7 +355,7 @@ impl PyPlanner {
             clearance_horizon,
             backoff_steps,
             backoff_margin,
-        };
+        );
         Self::build(py, model, config)
     }
 
