@@ -364,6 +364,40 @@ impl CheckWorkspace {
     }
 }
 
+/// GJK between `g1` and `g2` (pose of `g2` in `g1`'s frame: `pos12`), started along `dir`:
+/// closest points within `max_dist` (`exact`), or intersection, or neither.
+#[inline]
+fn gjk<G1: SupportMap + ?Sized, G2: SupportMap + ?Sized>(
+    pos12: &Pose,
+    g1: &G1,
+    g2: &G2,
+    max_dist: f64,
+    exact: bool,
+    dir: Vector,
+    simplex: &mut VoronoiSimplex,
+) -> GJKResult {
+    let dir = dir.try_normalize().unwrap_or(Vector::X);
+    simplex.reset(CsoPoint::from_shapes(pos12, g1, g2, dir));
+    gjk::closest_points(pos12, g1, g2, max_dist, exact, simplex)
+}
+
+/// Penetration depth (≤ 0) by EPA from the simplex of a GJK that found an intersection.
+#[inline]
+fn epa_depth<G1: SupportMap + ?Sized, G2: SupportMap + ?Sized>(
+    pos12: &Pose,
+    g1: &G1,
+    g2: &G2,
+    simplex: &VoronoiSimplex,
+    epa: &mut EPA,
+) -> f64 {
+    // Same convention as parry's own contact query: EPA's points and normal are in g1's frame.
+    match epa.closest_points(pos12, g1, g2, simplex) {
+        Some((p1, p2, n)) => (p2 - p1).dot(n).min(0.0),
+        // EPA gives up only on degenerate, grazing configurations: depth zero.
+        None => 0.0,
+    }
+}
+
 /// Signed distance between `g1` and `g2` (pose of `g2` in `g1`'s frame: `pos12`), or `None` when
 /// it exceeds `max_dist`. Negative: penetration depth by EPA.
 #[inline]
@@ -376,16 +410,9 @@ fn signed_distance<G1: SupportMap + ?Sized, G2: SupportMap + ?Sized>(
     simplex: &mut VoronoiSimplex,
     epa: &mut EPA,
 ) -> Option<f64> {
-    let dir = init_dir.try_normalize().unwrap_or(Vector::X);
-    simplex.reset(CsoPoint::from_shapes(pos12, g1, g2, dir));
-    match gjk::closest_points(pos12, g1, g2, max_dist, true, simplex) {
+    match gjk(pos12, g1, g2, max_dist, true, init_dir, simplex) {
         GJKResult::ClosestPoints(p1, p2, n) => Some((p2 - p1).dot(n)),
-        // Same convention as parry's own contact query: EPA's points and normal are in g1's frame.
-        GJKResult::Intersection => match epa.closest_points(pos12, g1, g2, simplex) {
-            Some((p1, p2, n)) => Some((p2 - p1).dot(n).min(0.0)),
-            // EPA gives up only on degenerate, grazing configurations: depth zero.
-            None => Some(0.0),
-        },
+        GJKResult::Intersection => Some(epa_depth(pos12, g1, g2, simplex, epa)),
         GJKResult::Proximity(_) | GJKResult::NoIntersection(_) => None,
     }
 }
@@ -579,9 +606,7 @@ impl HandObjectGeometry {
             let pos12 = links[*link].inverse();
             // Start GJK along the line between the two hulls' centres (link frame).
             let dir = pos12.transform_point(o.center) - hull.center;
-            let dir = dir.try_normalize().unwrap_or(Vector::X);
-            simplex.reset(CsoPoint::from_shapes(&pos12, &hull.shape, &o.shape, dir));
-            match gjk::closest_points(&pos12, &hull.shape, &o.shape, best, true, simplex) {
+            match gjk(&pos12, &hull.shape, &o.shape, best, true, dir, simplex) {
                 GJKResult::ClosestPoints(p1, p2, n) => best = best.min((p2 - p1).dot(n)),
                 GJKResult::Intersection => {
                     let depth = self.depth_level(hull, &pos12, o, tolerance, dir, erosion_simplex);
@@ -591,11 +616,7 @@ impl HandObjectGeometry {
                         return -depth * (1.0 + 1e-9) - 1e-12;
                     }
                     // Shallow: EPA says whether it is within the tolerance.
-                    let d = match epa.closest_points(&pos12, &hull.shape, &o.shape, simplex) {
-                        Some((p1, p2, n)) => (p2 - p1).dot(n).min(0.0),
-                        None => 0.0,
-                    };
-                    best = best.min(d);
+                    best = best.min(epa_depth(&pos12, &hull.shape, &o.shape, simplex, epa));
                     if best < -tolerance {
                         return best;
                     }
@@ -630,8 +651,7 @@ impl HandObjectGeometry {
                 center: hull.centroid,
                 scale,
             };
-            simplex.reset(CsoPoint::from_shapes(pos12, &eroded, &o.shape, dir));
-            if gjk::closest_points(pos12, &eroded, &o.shape, 0.0, false, simplex) != GJKResult::Intersection {
+            if gjk(pos12, &eroded, &o.shape, 0.0, false, dir, simplex) != GJKResult::Intersection {
                 break;
             }
             level = t;

@@ -257,6 +257,42 @@ fn with_pose<R>(obj: &Bound<'_, PyAny>, name: &str, f: impl FnOnce(&[f64]) -> Py
     f(&data)
 }
 
+/// Batch inputs, validated while the GIL is held: hand poses (N, 7) and one object pose (7,) or
+/// one per row (N, 7). Returns the flat poses, N and whether objects are per row.
+fn batch_poses(
+    hand_poses: &Bound<'_, PyAny>,
+    object_pose: &Bound<'_, PyAny>,
+) -> PyResult<(Vec<f64>, Vec<f64>, usize, bool)> {
+    let (hands, hs) = to_f64(hand_poses, "hand_poses", bad_argument)?;
+    let (objects, os) = to_f64(object_pose, "object_pose", bad_argument)?;
+    let n = match hs.as_slice() {
+        [n, 7] => *n,
+        _ => {
+            return Err(bad_argument(format!(
+                "`hand_poses` must have shape (N, 7), got {}",
+                shape_str(&hs)
+            )))
+        }
+    };
+    let per_row_object = match os.as_slice() {
+        [7] => false,
+        [m, 7] if *m == n => true,
+        _ => {
+            return Err(bad_argument(format!(
+                "`object_pose` must have shape (7,) or ({n}, 7), got {}",
+                shape_str(&os)
+            )))
+        }
+    };
+    for (i, h) in hands.chunks_exact(7).enumerate() {
+        pose_from_slice("hand_poses", h).map_err(|e| bad_argument(format!("row {i}: {e}")))?;
+    }
+    for (i, o) in objects.chunks_exact(7).enumerate() {
+        pose_from_slice("object_pose", o).map_err(|e| bad_argument(format!("row {i}: {e}")))?;
+    }
+    Ok((hands, objects, n, per_row_object))
+}
+
 /// The constructor's keywords as the core's config (validated by `Planner::with_config`).
 #[allow(clippy::too_many_arguments)]
 fn planner_config(
@@ -412,36 +448,10 @@ impl PyPlanner {
         hand_poses: &Bound<'_, PyAny>,
         object_pose: &Bound<'_, PyAny>,
     ) -> PyResult<PyGraspBatch> {
-        let (hands, hs) = to_f64(hand_poses, "hand_poses", bad_argument)?;
-        let (objects, os) = to_f64(object_pose, "object_pose", bad_argument)?;
-        let n = match hs.as_slice() {
-            [n, 7] => *n,
-            _ => {
-                return Err(bad_argument(format!(
-                    "`hand_poses` must have shape (N, 7), got {}",
-                    shape_str(&hs)
-                )))
-            }
-        };
-        let per_row_object = match os.as_slice() {
-            [7] => false,
-            [m, 7] if *m == n => true,
-            _ => {
-                return Err(bad_argument(format!(
-                    "`object_pose` must have shape (7,) or ({n}, 7), got {}",
-                    shape_str(&os)
-                )))
-            }
-        };
+        let (hands, objects, n, per_row_object) = batch_poses(hand_poses, object_pose)?;
         let planner = self.planner.as_ref();
         if planner.orientation_encoding().is_none() {
             return Err(query_error(gmm_core::QueryError::NoOrientationEncoding));
-        }
-        for (i, h) in hands.chunks_exact(7).enumerate() {
-            pose_from_slice("hand_poses", h).map_err(|e| bad_argument(format!("row {i}: {e}")))?;
-        }
-        for (i, o) in objects.chunks_exact(7).enumerate() {
-            pose_from_slice("object_pose", o).map_err(|e| bad_argument(format!("row {i}: {e}")))?;
         }
         let dout = planner.n_outputs();
         let n_tips = planner.geometry().map_or(0, |g| g.fingertip_names().len());
@@ -521,36 +531,31 @@ impl PyPlanner {
         })
     }
 
-    /// Times `plan` on each row of `hand_poses` (N, 7) against `object_pose` (7,) inside the core,
-    /// one call at a time on one thread with the GIL released: nanoseconds per call, shape (N,),
-    /// int64. Each call is timed with `std::time::Instant` (about 20 ns of it is the clock).
+    /// Times `plan` on each row of `hand_poses` (N, 7) against `object_pose` (7,) or (N, 7)
+    /// inside the core, one call at a time on one thread with the GIL released: nanoseconds per
+    /// call, shape (N,), int64. Each call is timed with `std::time::Instant` (about 20 ns of it is
+    /// the clock).
     fn time_plans<'py>(
         &self,
         py: Python<'py>,
         hand_poses: &Bound<'py, PyAny>,
         object_pose: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-        let (hands, hs) = to_f64(hand_poses, "hand_poses", bad_argument)?;
-        let (object, os) = to_f64(object_pose, "object_pose", bad_argument)?;
-        if !matches!(hs.as_slice(), [_, 7]) || os.as_slice() != [7] {
-            return Err(bad_argument(format!(
-                "`hand_poses` must have shape (N, 7) and `object_pose` (7,), got {} and {}",
-                shape_str(&hs),
-                shape_str(&os)
-            )));
-        }
-        for (i, h) in hands.chunks_exact(7).enumerate() {
-            pose_from_slice("hand_poses", h).map_err(|e| bad_argument(format!("row {i}: {e}")))?;
-        }
-        pose_from_slice("object_pose", &object).map_err(query_error)?;
+        let (hands, objects, _, per_row_object) = batch_poses(hand_poses, object_pose)?;
         let planner = self.planner.as_ref();
         let out: Result<Vec<i64>, gmm_core::QueryError> = py.detach(|| {
             let mut ws = Workspace::new(planner);
             hands
                 .chunks_exact(7)
-                .map(|h| {
+                .enumerate()
+                .map(|(i, h)| {
+                    let o = if per_row_object {
+                        &objects[i * 7..i * 7 + 7]
+                    } else {
+                        &objects[..]
+                    };
                     let t = std::time::Instant::now();
-                    let g = planner.plan(h, &object, &mut ws)?;
+                    let g = planner.plan(h, o, &mut ws)?;
                     let ns = t.elapsed().as_nanos() as i64;
                     std::hint::black_box(g);
                     Ok(ns)
