@@ -1093,10 +1093,14 @@ impl Planner {
         order_d2: &mut [f64; MAX_ATTEMPTS],
     ) {
         let m = self.n_order;
-        q0.copy_from_slice(q);
         let d = d2.as_flattened();
         order[0] = nearest;
         order_d2[0] = d[nearest];
+        if m < 2 {
+            // No fallback tries: nothing else is read, and slot 0 must stay the nearest.
+            return;
+        }
+        q0.copy_from_slice(q);
         let mut key = [f64::INFINITY; MAX_ATTEMPTS];
         for (c, (&v, &penalty)) in d[..self.k].iter().zip(&self.fallback_penalty).enumerate() {
             let kv = v + penalty;

@@ -86,6 +86,7 @@ fn first_try_is_the_unchecked_plan_and_fallback_never_loses_a_free_grasp() {
         assert_eq!(wu.joints(), w1.joints());
         let (c1, c4) = (g1.check.unwrap(), g4.check.unwrap());
         assert_eq!((c1.attempt, c1.checks), (1, 1));
+        assert_eq!(c1.component, g1.plan.nearest_component);
         if c1.collision_free {
             assert_eq!(g4.hand_pose, g1.hand_pose);
             assert_eq!(c4.attempt, 1);
