@@ -398,6 +398,24 @@ class ExecutorSpec:
             else None,
         )
 
+    def build_object(self):
+        """The object as generation built it: a built-in or mesh file at the dataset's scale, or
+        the iCub generator's superquadric, meshed as the generator meshes it.
+
+        Returns
+        -------
+        graspgmm.objects.GraspObject
+        """
+        from graspgmm.objects import load_object, object_from_mesh
+
+        if self.superquadric is None:
+            return load_object(self.object_source, self.scale)
+        from graspgmm.superquadric import Superquadric
+
+        d = json.loads(self.superquadric)
+        sq = Superquadric(*d["a"], *d["eps"], mass=d["mass"], name=d["name"])
+        return object_from_mesh(sq.mesh, sq.name, source="superquadric")
+
 
 class Executor:
     """Executes grasps in the generator's PyBullet scene and judges them as generation does.
@@ -409,21 +427,11 @@ class Executor:
 
     def __init__(self, spec: ExecutorSpec) -> None:
         from graspgmm.hands import get_hand
-        from graspgmm.objects import load_object
         from graspgmm.simulation import Scene
 
         self.spec = spec
         self.hand = get_hand(spec.hand)
-        if spec.superquadric is not None:
-            # The iCub generator's object, meshed as the generator meshes it.
-            from graspgmm.objects import object_from_mesh
-            from graspgmm.superquadric import Superquadric
-
-            d = json.loads(spec.superquadric)
-            sq = Superquadric(*d["a"], *d["eps"], mass=d["mass"], name=d["name"])
-            self.obj = object_from_mesh(sq.mesh, sq.name, source="superquadric")
-        else:
-            self.obj = load_object(spec.object_source, spec.scale)
+        self.obj = spec.build_object()
         self.scene = Scene(self.hand, self.obj)
         self.out_lo, self.out_hi = self.hand.output_limits()
         self._lift: LiftTest | None = None

@@ -14,7 +14,6 @@ Link frames are URDF link frames, not the inertial frames PyBullet places bodies
 
 from __future__ import annotations
 
-import json
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -25,7 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from graspgmm.hands.base import Hand
 from graspgmm.hands.kinematics import KinematicTree, UrdfJoint, _origin, _parse_floats
-from graspgmm.objects import GraspObject, convex_decomposition, object_from_mesh
+from graspgmm.objects import GraspObject, convex_decomposition
 
 __all__ = [
     "CONVEX_VOLUME_RTOL",
@@ -504,23 +503,12 @@ def hand_and_object(metadata: Mapping[str, Any]) -> tuple[Hand, GraspObject]:
     """
     from graspgmm.evaluation import ExecutorSpec
     from graspgmm.hands import get_hand
-    from graspgmm.objects import load_object
 
     try:
         spec = ExecutorSpec.from_metadata(dict(metadata), max_penetration=0.0)
     except KeyError as exc:
         raise GeometryError(f"dataset metadata lacks {exc}") from None
-    hand = get_hand(spec.hand)
-    if spec.superquadric is not None:
-        # Kept in step with Executor.__init__, which this mirrors line for line.
-        from graspgmm.superquadric import Superquadric
-
-        d = json.loads(spec.superquadric)
-        sq = Superquadric(*d["a"], *d["eps"], mass=d["mass"], name=d["name"])
-        obj = object_from_mesh(sq.mesh, sq.name, source="superquadric")
-    else:
-        obj = load_object(spec.object_source, spec.scale)
-    return hand, obj
+    return get_hand(spec.hand), spec.build_object()
 
 
 def geometry_for_metadata(
