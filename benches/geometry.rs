@@ -85,19 +85,23 @@ fn configs() -> Vec<(&'static str, PlannerConfig)> {
 /// Per-call distribution over every query, repeated: a controller cares about the tail.
 fn latency_distribution(name: &str, model: &GmmModel, poses: &[[f64; 7]]) {
     println!("{name}: {} queries", poses.len());
-    println!("per-call latency (µs; includes ~20 ns of Instant::now):");
+    println!("latency (µs; includes ~20 ns of Instant::now): every call, and each query's best call");
     for (label, config) in configs() {
         let planner = Planner::with_config(model.clone(), config).expect("valid");
         let mut ws = Workspace::new(&planner);
         let rounds = (200_000 / poses.len()).max(1);
         let mut ns = Vec::with_capacity(rounds * poses.len());
+        // Each query's best time over the rounds: its own cost, without the scheduler's
+        // interruptions (timer ticks, other processes) that the per-call tail also holds.
+        let mut best = vec![u64::MAX; poses.len()];
         let (mut free, mut tries, mut checks) = (0usize, 0usize, 0usize);
         for r in 0..rounds {
-            for pose in poses {
+            for (pose, best) in poses.iter().zip(best.iter_mut()) {
                 let t = Instant::now();
                 let g = planner.plan(black_box(pose), &OBJECT, &mut ws);
                 let dt = t.elapsed().as_nanos() as u64;
                 ns.push(dt);
+                *best = (*best).min(dt);
                 if r == 0 {
                     if let Ok(Some(c)) = g.map(|g| g.check) {
                         free += c.collision_free as usize;
@@ -107,19 +111,30 @@ fn latency_distribution(name: &str, model: &GmmModel, poses: &[[f64; 7]]) {
                 }
             }
         }
-        ns.sort_unstable();
-        let n = ns.len();
-        let q = |p: f64| ns[((n as f64 * p) as usize).min(n - 1)] as f64 / 1e3;
         let m = poses.len() as f64;
+        let stats = |v: &mut Vec<u64>| {
+            v.sort_unstable();
+            let n = v.len();
+            let q = |p: f64| v[((n as f64 * p) as usize).min(n - 1)] as f64 / 1e3;
+            format!(
+                "median {:>6.2}  p99 {:>6.2}  p99.9 {:>6.2}  max {:>8.2}",
+                q(0.5),
+                q(0.99),
+                q(0.999),
+                v[n - 1] as f64 / 1e3
+            )
+        };
         println!(
-            "  {label:<20} median {:>6.2}  p99 {:>6.2}  p99.9 {:>6.2}  max {:>7.2}   planner-free {:>5.1}%  mean try {:.2}  mean checks {:.2}",
-            q(0.5),
-            q(0.99),
-            q(0.999),
-            ns[n - 1] as f64 / 1e3,
+            "  {label:<20} per call  {}   planner-free {:>5.1}%  mean try {:.2}  mean checks {:.2}",
+            stats(&mut ns),
             100.0 * free as f64 / m,
             tries as f64 / m,
             checks as f64 / m
+        );
+        println!(
+            "  {:<20} per query {}   (each query's best of {rounds} calls)",
+            "",
+            stats(&mut best)
         );
     }
     if let Some(g) = Planner::new(model.clone())

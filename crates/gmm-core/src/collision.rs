@@ -77,8 +77,19 @@ struct ClimbingHull {
     /// Neighbours of vertex `i`: `neighbours[offsets[i]..offsets[i + 1]]`.
     offsets: Vec<u32>,
     neighbours: Vec<u32>,
-    /// Start vertices: the extreme points along ±x, ±y, ±z (index `2 · axis + (sign < 0)`).
-    starts: [u32; 6],
+    /// Start vertices: the extreme points along the 26 directions of [`start_cell`]'s cells
+    /// (27 entries; the centre cell is never used).
+    starts: [u32; 27],
+}
+
+/// The cell of `dir` in a 3 × 3 × 3 grid of directions: each coordinate is −1, 0 or 1 as the
+/// component is below −½, within ±½ or above ½ of the largest magnitude, giving cells
+/// `Σ 3^k (c_k + 1)` (never the centre, 13, for a non-zero `dir`).
+#[inline]
+fn start_cell(dir: Vector) -> usize {
+    let h = 0.5 * dir.abs().max_element();
+    let c = |x: f64| (x > h) as usize + (x >= -h) as usize;
+    c(dir.x) + 3 * c(dir.y) + 9 * c(dir.z)
 }
 
 /// Below this many points a plain scan is as fast as climbing.
@@ -110,14 +121,11 @@ impl ClimbingHull {
                 .max_by(|&i, &j| points[i].dot(dir).total_cmp(&points[j].dot(dir)))
                 .unwrap_or(0) as u32
         };
-        let starts = [
-            scan(Vector::X),
-            scan(-Vector::X),
-            scan(Vector::Y),
-            scan(-Vector::Y),
-            scan(Vector::Z),
-            scan(-Vector::Z),
-        ];
+        let mut starts = [0u32; 27];
+        for (cell, start) in starts.iter_mut().enumerate() {
+            let c = |k: usize| ((cell / 3usize.pow(k as u32)) % 3) as f64 - 1.0;
+            *start = scan(Vector::new(c(0), c(1), c(2)));
+        }
         Self {
             points,
             offsets,
@@ -127,31 +135,19 @@ impl ClimbingHull {
     }
 }
 
-impl SupportMap for ClimbingHull {
+impl ClimbingHull {
+    /// The precomputed extreme vertex along the nearest of 26 directions (the cube's faces, edges
+    /// and corners) to `dir`.
     #[inline]
-    fn local_support_point(&self, dir: Vector) -> Vector {
+    fn start(&self, dir: Vector) -> usize {
+        self.starts[start_cell(dir)] as usize
+    }
+
+    /// Climbs from vertex `from` to a vertex maximizing `p · dir` and returns its index.
+    #[inline]
+    fn climb(&self, from: usize, dir: Vector) -> usize {
         let pts = &self.points;
-        if pts.len() < SCAN_BELOW {
-            let mut best = pts[0];
-            let mut best_d = best.dot(dir);
-            for &p in &pts[1..] {
-                let d = p.dot(dir);
-                if d > best_d {
-                    best = p;
-                    best_d = d;
-                }
-            }
-            return best;
-        }
-        let a = dir.abs();
-        let axis = if a.x >= a.y && a.x >= a.z {
-            0
-        } else if a.y >= a.z {
-            1
-        } else {
-            2
-        };
-        let mut best = self.starts[2 * axis + (dir[axis] < 0.0) as usize] as usize;
+        let mut best = from;
         let mut best_d = pts[best].dot(dir);
         loop {
             let mut next = best;
@@ -164,10 +160,72 @@ impl SupportMap for ClimbingHull {
                 }
             }
             if next == best {
-                return pts[best];
+                return best;
             }
             best = next;
         }
+    }
+
+    #[inline]
+    fn scan(&self, dir: Vector) -> Vector {
+        let pts = &self.points;
+        let mut best = pts[0];
+        let mut best_d = best.dot(dir);
+        for &p in &pts[1..] {
+            let d = p.dot(dir);
+            if d > best_d {
+                best = p;
+                best_d = d;
+            }
+        }
+        best
+    }
+}
+
+impl SupportMap for ClimbingHull {
+    #[inline]
+    fn local_support_point(&self, dir: Vector) -> Vector {
+        if self.points.len() < SCAN_BELOW {
+            return self.scan(dir);
+        }
+        self.points[self.climb(self.start(dir), dir)]
+    }
+}
+
+/// A [`ClimbingHull`] that starts each climb at the previous call's answer. GJK and EPA ask for
+/// support points along slowly turning directions, so the last vertex is usually the answer or
+/// one step from it. One is made per pair query: the memory is local to that query.
+struct Warm<'a> {
+    hull: &'a ClimbingHull,
+    last: std::cell::Cell<u32>,
+}
+
+impl<'a> Warm<'a> {
+    #[inline]
+    fn new(hull: &'a ClimbingHull) -> Self {
+        Self {
+            hull,
+            last: std::cell::Cell::new(u32::MAX),
+        }
+    }
+}
+
+impl SupportMap for Warm<'_> {
+    #[inline]
+    fn local_support_point(&self, dir: Vector) -> Vector {
+        let h = self.hull;
+        if h.points.len() < SCAN_BELOW {
+            return h.scan(dir);
+        }
+        let last = self.last.get();
+        let from = if last == u32::MAX {
+            h.start(dir)
+        } else {
+            last as usize
+        };
+        let i = h.climb(from, dir);
+        self.last.set(i as u32);
+        h.points[i]
     }
 }
 
@@ -186,13 +244,13 @@ struct Hull {
 }
 
 /// A hull scaled about an interior point: `support(d) = c + s (support_hull(d) − c)`.
-struct Scaled<'a> {
-    hull: &'a ClimbingHull,
+struct Scaled<'a, S> {
+    hull: &'a S,
     center: Vector,
     scale: f64,
 }
 
-impl SupportMap for Scaled<'_> {
+impl<S: SupportMap> SupportMap for Scaled<'_, S> {
     #[inline]
     fn local_support_point(&self, dir: Vector) -> Vector {
         self.center + (self.hull.local_support_point(dir) - self.center) * self.scale
@@ -606,17 +664,19 @@ impl HandObjectGeometry {
             let pos12 = links[*link].inverse();
             // Start GJK along the line between the two hulls' centres (link frame).
             let dir = pos12.transform_point(o.center) - hull.center;
-            match gjk(&pos12, &hull.shape, &o.shape, best, true, dir, simplex) {
+            let (g1, g2) = (Warm::new(&hull.shape), Warm::new(&o.shape));
+            match gjk(&pos12, &g1, &g2, best, true, dir, simplex) {
                 GJKResult::ClosestPoints(p1, p2, n) => best = best.min((p2 - p1).dot(n)),
                 GJKResult::Intersection => {
-                    let depth = self.depth_level(hull, &pos12, o, tolerance, dir, erosion_simplex);
+                    let depth =
+                        Self::depth_level(hull, &pos12, &g1, &g2, tolerance, simplex, erosion_simplex);
                     if depth > 0.0 {
                         // At least `depth` deep: reported a hair beyond it, so that a level
                         // equal to the tolerance still reads as colliding.
                         return -depth * (1.0 + 1e-9) - 1e-12;
                     }
                     // Shallow: EPA says whether it is within the tolerance.
-                    best = best.min(epa_depth(&pos12, &hull.shape, &o.shape, simplex, epa));
+                    best = best.min(epa_depth(&pos12, &g1, &g2, simplex, epa));
                     if best < -tolerance {
                         return best;
                     }
@@ -631,14 +691,19 @@ impl HandObjectGeometry {
     /// meets the object hull, or 0 when even the first does not.
     #[inline]
     fn depth_level(
-        &self,
         hull: &Hull,
         pos12: &Pose,
-        o: &Hull,
+        link: &Warm<'_>,
+        object: &Warm<'_>,
         tolerance: f64,
-        dir: Vector,
+        intersection: &VoronoiSimplex,
         simplex: &mut VoronoiSimplex,
     ) -> f64 {
+        // Warm start: the simplex that proved the hulls intersect, its link-hull points scaled
+        // like the hull (a scaled support point is the scaled hull's support point along the
+        // same direction). While it still encloses the origin, GJK stops at its first projection.
+        simplex.clone_from(intersection);
+        let mut prev_scale = 1.0;
         let mut level = 0.0;
         for k in DEPTH_LEVELS {
             let t = k * tolerance.max(1e-6);
@@ -647,11 +712,17 @@ impl HandObjectGeometry {
                 break;
             }
             let eroded = Scaled {
-                hull: &hull.shape,
+                hull: link,
                 center: hull.centroid,
                 scale,
             };
-            if gjk(pos12, &eroded, &o.shape, 0.0, false, dir, simplex) != GJKResult::Intersection {
+            let (c, f) = (hull.centroid, scale / prev_scale);
+            simplex.modify_pnts(&|p: &mut CsoPoint| {
+                p.orig1 = c + (p.orig1 - c) * f;
+                p.point = p.orig1 - p.orig2;
+            });
+            prev_scale = scale;
+            if gjk::closest_points(pos12, &eroded, object, 0.0, false, simplex) != GJKResult::Intersection {
                 break;
             }
             level = t;
@@ -691,7 +762,8 @@ impl HandObjectGeometry {
                 }
                 let max = if best.is_finite() { best.max(0.0) } else { f64::MAX };
                 let dir = p - o.center;
-                if let Some(d) = signed_distance(&Pose::IDENTITY, &o.shape, &tip, max, dir, simplex, epa) {
+                let hull = Warm::new(&o.shape);
+                if let Some(d) = signed_distance(&Pose::IDENTITY, &hull, &tip, max, dir, simplex, epa) {
                     best = best.min(d);
                 }
             }
@@ -847,6 +919,102 @@ mod tests {
             let climb = climbing.local_support_point(d).dot(d);
             assert!((scan - climb).abs() <= 1e-15, "{scan} vs {climb}");
         }
+    }
+
+    /// Points on and inside an ellipsoid with half axes `a` (every other one a hull vertex).
+    fn ellipsoid_points(rng: &mut crate::synthetic::SplitMix64, n: usize, a: [f64; 3]) -> Vec<[f64; 3]> {
+        (0..n)
+            .map(|i| {
+                let v = [rng.normal(), rng.normal(), rng.normal()];
+                let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                let r = if i % 2 == 0 { 1.0 } else { 0.5 * rng.uniform() };
+                [
+                    a[0] * r * v[0] / len,
+                    a[1] * r * v[1] / len,
+                    a[2] * r * v[2] / len,
+                ]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn warm_climbing_equals_a_full_scan_from_any_previous_vertex() {
+        let mut rng = crate::synthetic::SplitMix64::new(5);
+        let hull = convex_hull(&ellipsoid_points(&mut rng, 300, [0.04, 0.02, 0.03])).unwrap();
+        let climbing = ClimbingHull::new(&hull);
+        let warm = Warm::new(&climbing);
+        // Directions that jump (random) and that turn slowly (GJK's pattern), interleaved.
+        let mut d = Vector::X;
+        for i in 0..4000 {
+            d = if i % 3 == 0 {
+                Vector::new(rng.normal(), rng.normal(), rng.normal())
+            } else {
+                (d + 0.05 * Vector::new(rng.normal(), rng.normal(), rng.normal())).normalize()
+            };
+            let scan = hull.local_support_point(d).dot(d);
+            let climb = warm.local_support_point(d).dot(d);
+            assert!((scan - climb).abs() <= 1e-15, "{scan} vs {climb}");
+        }
+    }
+
+    /// The eroded-hull levels by cold-started GJK, the definition the warm start must reproduce.
+    fn cold_depth_level(hull: &Hull, pos12: &Pose, o: &Hull, tolerance: f64) -> f64 {
+        let mut simplex = VoronoiSimplex::new();
+        let mut level = 0.0;
+        for k in DEPTH_LEVELS {
+            let t = k * tolerance;
+            let scale = 1.0 - t / hull.inradius;
+            if scale <= 0.0 {
+                break;
+            }
+            let eroded = Scaled {
+                hull: &hull.shape,
+                center: hull.centroid,
+                scale,
+            };
+            let dir = pos12.transform_point(o.center) - hull.center;
+            if gjk(pos12, &eroded, &o.shape, 0.0, false, dir, &mut simplex) != GJKResult::Intersection {
+                break;
+            }
+            level = t;
+        }
+        level
+    }
+
+    #[test]
+    fn warm_started_depth_levels_equal_cold_ones() {
+        let mut rng = crate::synthetic::SplitMix64::new(9);
+        let (mut simplex, mut erosion) = (VoronoiSimplex::new(), VoronoiSimplex::new());
+        let mut intersecting = 0;
+        let mut levels = [0usize; 4];
+        for _ in 0..3000 {
+            let link = Hull::new("link", &ellipsoid_points(&mut rng, 80, [0.03, 0.02, 0.025])).unwrap();
+            let object = Hull::new("object", &ellipsoid_points(&mut rng, 160, [0.05, 0.03, 0.04])).unwrap();
+            // The link's centre within 7 cm of the object's: separated, grazing and deep pairs.
+            let q = [rng.normal(), rng.normal(), rng.normal(), rng.normal()];
+            let pose = Pose::from_parts(
+                Vector::new(0.03 * rng.normal(), 0.03 * rng.normal(), 0.03 * rng.normal()),
+                Rotation::from_xyzw(q[0], q[1], q[2], q[3]).normalize(),
+            );
+            let pos12 = pose.inverse();
+            let dir = pos12.transform_point(object.center) - link.center;
+            let (g1, g2) = (Warm::new(&link.shape), Warm::new(&object.shape));
+            if gjk(&pos12, &g1, &g2, 0.0, false, dir, &mut simplex) != GJKResult::Intersection {
+                continue;
+            }
+            intersecting += 1;
+            let tolerance = 5e-4;
+            let warm =
+                HandObjectGeometry::depth_level(&link, &pos12, &g1, &g2, tolerance, &simplex, &mut erosion);
+            let cold = cold_depth_level(&link, &pos12, &object, tolerance);
+            assert_eq!(warm, cold, "warm {warm} vs cold {cold}");
+            levels[DEPTH_LEVELS.iter().filter(|&&k| k * tolerance <= warm).count()] += 1;
+        }
+        // Every outcome occurs, so that the comparison covers each branch.
+        assert!(
+            intersecting > 500 && levels.iter().all(|&n| n > 20),
+            "{intersecting} {levels:?}"
+        );
     }
 
     #[test]
