@@ -215,3 +215,70 @@ def test_splice_docs(tmp_path):
     doc.write_text(f"x\n{table.END_MARKER}\n{table.BEGIN_MARKER}\n")
     with pytest.raises(table.TableError, match="exactly one"):
         table.splice_docs(doc, "s")
+
+
+def test_rerun_forces_a_step_and_the_steps_after_it(tmp_path, monkeypatch, capsys):
+    # The steps' work is faked (files with fixed contents): this tests the bookkeeping only.
+    calls = []
+
+    def fake_generate(row, source, size, out, opts):
+        calls.append("generate")
+        out.write_bytes(b"dataset")
+        return [0] * 3
+
+    def fake_fit(data, out, opts):
+        calls.append("fit")
+        out.write_text("{}")
+        return {"k": 2, "rule": "explicit"}
+
+    def fake_evaluate(model, data, out, opts, check):
+        calls.append("evaluate_checked" if check else "evaluate")
+        table._write_json(out, {"success_rate": 0.5, "check_geometry": bool(check)})
+        return {}
+
+    monkeypatch.setattr(table, "_generate", fake_generate)
+    monkeypatch.setattr(table, "_fit", fake_fit)
+    monkeypatch.setattr(table, "_evaluate", fake_evaluate)
+    monkeypatch.setattr(table, "_evaluate_supports_check", lambda: True)
+    rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
+
+    def run(*rerun):
+        calls.clear()
+        opts.rerun = tuple(rerun)
+        res = table.build_table(tmp_path, rows, opts)
+        return [log.status for log in res[0].logs], list(calls), res[0].logs
+
+    assert run()[:2] == (["ran"] * 4, list(table.STEPS))
+    manifest = json.loads((tmp_path / "state" / f"{ROW}.evaluate_checked.json").read_text())
+    assert "code_commit" in manifest
+    # Without --rerun, a changed code base changes no input: everything is skipped.
+    assert run()[:2] == (["skipped"] * 4, [])
+    status, done, logs = run("evaluate_checked")
+    assert (status, done) == (["skipped"] * 3 + ["redone"], ["evaluate_checked"])
+    assert logs[3].note == "forced (--rerun)"
+    assert run("evaluate")[:2] == (
+        ["skipped", "skipped", "redone", "redone"],
+        ["evaluate", "evaluate_checked"],
+    )
+    assert run("fit")[:2] == (["skipped"] + ["redone"] * 3, list(table.STEPS[1:]))
+    # A forced generation starts over, even with parts of the same settings lying around.
+    parts = tmp_path / "data" / f"{ROW}.npz.parts"
+    parts.mkdir()
+    assert run("generate")[:2] == (["redone"] * 4, list(table.STEPS))
+    assert not parts.exists()
+    assert run("fit", "evaluate")[1] == list(table.STEPS[1:])  # the earliest one counts
+
+    opts.rerun, opts.report_only = ("evaluate",), True
+    with pytest.raises(table.TableError, match="choose one"):
+        table.build_table(tmp_path, rows, opts)
+
+    parser = cli.build_parser()
+    args = parser.parse_args(["table", "--rerun", "evaluate,evaluate_checked"])
+    assert table.options_from_args(args).rerun == ("evaluate", "evaluate_checked")
+    assert parser.parse_args(["table"]).rerun == ()
+    with pytest.raises(SystemExit):
+        parser.parse_args(["table", "--rerun", "evaluation"])
+    assert "expected steps among generate, fit, evaluate" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        parser.parse_args(["table", "--help"])
+    assert "--rerun STEP" in capsys.readouterr().out

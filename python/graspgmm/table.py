@@ -25,6 +25,17 @@ deterministic, a refit of a damaged model reproduces the same file and the evalu
 is still skipped. A generation killed half-way resumes from its finished chunks
 (``DIR/data/<row>.npz.parts/``); a parts folder left by other generation settings is removed.
 
+The inputs are the options and files, not the code: after upgrading graspgmm (a new planner,
+check or evaluator), finished steps are still skipped. ``--rerun STEP`` forces ``STEP`` and
+every step after it in each selected row (:data:`STEPS` order: ``generate``, ``fit``,
+``evaluate``, ``evaluate_checked``), so ``--rerun evaluate`` re-measures both evaluations with
+the current code from the existing datasets and models, and ``--rerun evaluate_checked`` the
+check-on one alone. A forced step counts as ``redone``; a forced generation starts over
+(its parts folder is removed). A ``--rerun`` run that was interrupted redoes its finished rows
+when started again with ``--rerun``; restart it with the remaining rows only. Each manifest
+records the git commit of the code that ran the step (``code_commit``, when the package runs
+from a git checkout).
+
 Outputs
 -------
 ``DIR/results.md`` (the Markdown section for ``docs/results.md``), ``DIR/table.csv`` and
@@ -69,6 +80,7 @@ __all__ = [
     "MD_COLUMNS",
     "MD_EXTRA_COLUMNS",
     "ROWS",
+    "STEPS",
     "Row",
     "TableError",
     "TableOptions",
@@ -84,6 +96,8 @@ __all__ = [
 BEGIN_MARKER = "<!-- table:begin -->"
 END_MARKER = "<!-- table:end -->"
 TABLE_VERSION = "graspgmm-table-1"
+#: The steps of a row, in order (``--rerun STEP`` forces ``STEP`` and those after it).
+STEPS = ("generate", "fit", "evaluate", "evaluate_checked")
 #: Seed offset of the success-based K choice, as ``graspgmm fit --components success``: K is
 #: not chosen on the final evaluation's queries.
 SUCCESS_SEED_OFFSET = 7919
@@ -115,9 +129,9 @@ MD_EXTRA_COLUMNS = (
     "success, check off / on",
     "collision-free, off / on",
     "check: fallbacks",
-    "force-closure",
-    "robust success",
-    "lift rate",
+    "force-closure, off / on",
+    "robust success, off / on",
+    "lift rate, off / on",
     "baseline success / robust",
     "plan µs, Python call: off / on",
     "plan µs, core batch: off / on",
@@ -289,6 +303,9 @@ class TableOptions:
     report_only : bool
         Run no step: report what the folder holds (steps without an up-to-date output are
         left out, with a note).
+    rerun : tuple of str
+        Steps of :data:`STEPS` to run again even when up to date; each forces the steps after
+        it too (``("evaluate",)``: both evaluations).
     """
 
     queries: int = DEFAULT_QUERIES
@@ -307,6 +324,12 @@ class TableOptions:
     graspit_dir: Path | None = None
     progress: bool = True
     report_only: bool = False
+    rerun: tuple[str, ...] = ()
+
+    def forced(self, step: str) -> bool:
+        """Whether ``--rerun`` forces ``step`` (it or an earlier step was named)."""
+        i = STEPS.index(step)
+        return any(STEPS.index(s) <= i for s in self.rerun)
 
     def size(self, row: Row) -> int:
         """Candidates (Barrett) or starts (iCub) for ``row``."""
@@ -421,10 +444,39 @@ class _Step:
             "seconds": float(seconds),
             "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "version": TABLE_VERSION,
+            "code_commit": _code_commit(),
         }
         rec.update(extra or {})
         _write_json(self.manifest, rec)
         self.record = rec
+
+
+def _code_commit() -> str | None:
+    """The commit of the checkout this package runs from (``+dirty`` when its tracked files
+    under ``python/`` or ``crates/`` differ from it), or ``None`` outside a git checkout."""
+    import subprocess
+
+    root = _repo_root()
+    if not (root / ".git").exists():
+        return None
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "-uno", "python", "crates"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("+dirty" if dirty else "")
 
 
 def _quiet_stdout():
@@ -671,6 +723,11 @@ def build_table(
     """
     from tqdm import tqdm
 
+    bad = [x for x in opts.rerun if x not in STEPS]
+    if bad:
+        raise TableError(f"unknown step {bad[0]!r} to rerun; steps: {', '.join(STEPS)}")
+    if opts.rerun and opts.report_only:
+        raise TableError("--rerun runs steps, --report-only runs none: choose one")
     out = Path(out_dir)
     for sub in ("data", "models", "eval", "state"):
         (out / sub).mkdir(parents=True, exist_ok=True)
@@ -725,6 +782,15 @@ class _NotRun(Exception):
     """A step without an up-to-date output in a ``report_only`` run."""
 
 
+def _skip(step: _Step, opts: TableOptions) -> bool:
+    """Whether ``step`` is up to date and not forced by ``--rerun`` (then ``step.why`` says
+    why it runs)."""
+    if opts.forced(step.step):
+        step.why = "forced (--rerun)"
+        return False
+    return step.up_to_date()
+
+
 def _require_run(opts: TableOptions, step: _Step) -> None:
     if opts.report_only:
         why = f" ({step.why})" if step.why else ""
@@ -744,13 +810,15 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
     }
     step = _Step(state, row.name, "generate", data, gen_inputs)
     bar.set_description(f"{row.name}: generate")
-    if step.up_to_date():
+    if _skip(step, opts):
         log(res, StepLog(row.name, "generate", "skipped", step.record["seconds"]))
     else:
         _require_run(opts, step)
         status = "redone" if step.why and step.why != "no manifest" else "ran"
         parts = data.with_name(data.name + ".parts")
         pending = state / f"{row.name}.generate.pending.json"
+        if opts.forced("generate"):  # start over: no resuming from the forced run's parts
+            pending.unlink(missing_ok=True)
         try:
             prev = json.loads(pending.read_text()) if pending.is_file() else {}
         except ValueError:
@@ -785,7 +853,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
     }
     step = _Step(state, row.name, "fit", model, fit_inputs)
     bar.set_description(f"{row.name}: fit")
-    if step.up_to_date():
+    if _skip(step, opts):
         log(res, StepLog(row.name, "fit", "skipped", step.record["seconds"]))
     else:
         _require_run(opts, step)
@@ -815,7 +883,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         }
         step = _Step(state, row.name, name, target, eval_inputs)
         bar.set_description(f"{row.name}: {name}")
-        if step.up_to_date():
+        if _skip(step, opts):
             log(res, StepLog(row.name, name, "skipped", step.record["seconds"]))
         elif check and opts.report_only:
             log(res, StepLog(row.name, name, "unavailable", note="not run (--report-only)"))
@@ -876,10 +944,12 @@ def table_records(results: Sequence[RowResult]) -> list[dict]:
             "time_p99_us_checked": (c.get("plan_time_us") or {}).get("p99"),
             "core_batch_us_checked": c.get("core_batch_plan_us"),
             "force_closure": s.get("force_closure_rate"),
+            "force_closure_checked": c.get("force_closure_rate"),
             "collision_free": s.get("collision_free_rate"),
             "feasible": s.get("feasible_rate"),
             "robust_success": s.get("robust_success_rate"),
             "lift_rate": s.get("lift_rate"),
+            "lift_rate_checked": c.get("lift_rate"),
             "lift_queries": s.get("lift_queries"),
             "success_checked": c.get("success_rate"),
             "collision_free_checked": c.get("collision_free_rate"),
@@ -988,8 +1058,8 @@ def render_markdown(
         "",
         "Beyond the paper: the check columns are issue 7's plan-time collision check "
         "(`evaluate(check_geometry=...)`; fallbacks: queries whose first plan collided, so "
-        "that the planner tried further components, up to 4; the columns without off / on "
-        "are the check-off evaluation's); robust success moves the "
+        "that the planner tried further components, up to 4; the baseline's columns are the "
+        "check-off evaluation's); robust success moves the "
         "object by 5 mm / 3° between planning and execution; the baseline replays the "
         "nearest training grasp; "
         '"core batch" is one `plan_batch` call over the queries divided by their number '
@@ -1007,9 +1077,9 @@ def render_markdown(
                     f"{_pct(rec['success'])} / {_pct(rec['success_checked'])}",
                     f"{_pct(rec['collision_free'])} / {_pct(rec['collision_free_checked'])}",
                     _pct(rec["fallback_rate_checked"]),
-                    _pct(rec["force_closure"]),
-                    _pct(rec["robust_success"]),
-                    _pct(rec["lift_rate"]),
+                    f"{_pct(rec['force_closure'])} / {_pct(rec['force_closure_checked'])}",
+                    f"{_pct(rec['robust_success'])} / {_pct(rec['robust_success_checked'])}",
+                    f"{_pct(rec['lift_rate'])} / {_pct(rec['lift_rate_checked'])}",
                     f"{_pct(rec['baseline_success'])} / {_pct(rec['baseline_robust_success'])}",
                     f"{_num(rec['time_mean_us'], '.2f')} / "
                     f"{_num(rec['time_mean_us_checked'], '.2f')}",
@@ -1054,7 +1124,9 @@ def render_markdown(
     if notes:
         lines += [*[f"* {n}" for n in notes], ""]
     lines += [
-        "Reproduce (a rerun into the same folder skips every finished step):",
+        "Reproduce (a rerun into the same folder skips every finished step; add "
+        "`--rerun evaluate` to re-measure both evaluations with newer code from the same "
+        "datasets and models):",
         "",
         "```",
         command_line([r.row for r in results], opts),
@@ -1269,7 +1341,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="run no step: write the table from what --out already holds",
     )
+    p.add_argument(
+        "--rerun",
+        type=_rerun,
+        default=(),
+        metavar="STEP",
+        help="run STEP again in every selected row even when its output is up to date, and "
+        "every step after it (steps: " + ", ".join(STEPS) + "; e.g. --rerun evaluate "
+        "re-measures both evaluations with the installed code after an upgrade, from the "
+        "folder's datasets and models); finished steps are otherwise skipped whatever the "
+        "code version",
+    )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def _rerun(text: str) -> tuple[str, ...]:
+    steps = tuple(s.strip() for s in text.split(",") if s.strip())
+    bad = [s for s in steps if s not in STEPS]
+    if bad or not steps:
+        raise argparse.ArgumentTypeError(f"expected steps among {', '.join(STEPS)}, got {text!r}")
+    return steps
 
 
 def options_from_args(args: argparse.Namespace) -> TableOptions:
@@ -1291,6 +1382,7 @@ def options_from_args(args: argparse.Namespace) -> TableOptions:
         graspit_dir=args.graspit_dir if args.graspit_dir is not None else default_graspit_dir(),
         progress=not args.no_progress,
         report_only=args.report_only,
+        rerun=tuple(args.rerun),
     )
 
 
