@@ -223,6 +223,34 @@ def test_plan_batch_equals_single_plans() -> None:
     np.testing.assert_array_equal(per_row.hand_pose, batch.hand_pose[:10])
 
 
+def test_array_memory_order_does_not_change_results() -> None:
+    """Fortran-ordered and strided inputs (e.g. ``x[:, [3, 4, 5]]``, ``x.T``) read row by row."""
+    model, _ = random_model(np.random.default_rng(13), 8, 7, 1, "axis_angle")
+    planner = graspgmm.Planner(model)
+    rng = np.random.default_rng(14)
+    n = 50
+    hands = np.concatenate(
+        [rng.normal(0, 0.3, (n, 3)), Rotation.random(n, random_state=2).as_quat()], axis=1
+    )
+    obj = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    fortran = np.asfortranarray(hands)
+    assert not fortran.flags["C_CONTIGUOUS"]
+    np.testing.assert_array_equal(
+        planner.plan_batch(fortran, obj).hand_pose, planner.plan_batch(hands, obj).hand_pose
+    )
+    wide = rng.normal(size=(n, 9))
+    rot6 = wide[:, [3, 4, 5, 6, 7, 8]]  # fancy column selection: Fortran order
+    assert rot6.flags["F_CONTIGUOUS"] and not rot6.flags["C_CONTIGUOUS"]
+    np.testing.assert_array_equal(
+        graspgmm.decode_orientation(rot6, "rot6"),
+        graspgmm.decode_orientation(np.ascontiguousarray(rot6), "rot6"),
+    )
+    q = Rotation.random(n, random_state=3).as_quat()
+    np.testing.assert_array_equal(
+        graspgmm.encode_orientation(q.T.copy().T, "rot6"), graspgmm.encode_orientation(q, "rot6")
+    )
+
+
 @pytest.mark.parametrize(
     ("hand", "obj", "message"),
     [

@@ -25,9 +25,11 @@ pub fn to_f64(
     };
     let shape = arr.shape().to_vec();
     let ro = arr.readonly();
+    // `as_slice` also succeeds for Fortran-ordered arrays (memory order, column-major), and a
+    // column selection such as `x[:, [3, 4, 5]]` is one: only a C-ordered buffer is row-major.
     let data = match ro.as_slice() {
-        Ok(s) => s.to_vec(),
-        Err(_) => ro.as_array().iter().copied().collect(),
+        Ok(s) if arr.is_c_contiguous() => s.to_vec(),
+        _ => ro.as_array().iter().copied().collect(),
     };
     Ok((data, shape))
 }
