@@ -11,9 +11,13 @@ from graspgmm.cli import SUCCESS_K_STEP, SUCCESS_QUERIES, build_parser, main
 from graspgmm.evaluation import (
     SUCCESS_SEED,
     EvaluationError,
+    Executor,
+    ExecutorSpec,
+    component_mean_grasps,
     evaluate,
     planned_success,
     success_scores,
+    validate_components,
 )
 from graspgmm.fitting import _file_sha256, fit_dataset
 from graspgmm.generation import run
@@ -131,12 +135,16 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     assert md["k_success"]["seed"] == SUCCESS_SEED and md["k_success"]["queries"] == 8
     assert md["k_success"]["k_likelihood"] >= 2
     scores = dict(zip(md["k_success"]["ks"], md["k_success"]["success"], strict=True))
-    assert model.n_components == max(sorted(scores), key=lambda k: scores[k])
+    fitted = md["components_validated"]["fitted"]
+    assert fitted == max(sorted(scores), key=lambda k: scores[k])
+    kept = md["components_validated"]["succeeded"] or fitted  # none succeeded: all kept
+    assert model.n_components == kept <= fitted
     printed = capsys.readouterr().out
     assert "pybullet" not in printed  # PyBullet's banner goes to stderr
     rows = [r.split() for r in printed.splitlines() if r[:1].isdigit()]
     assert [int(r[0]) for r in rows] == ks
-    assert int(next(r for r in rows if "<-" in r)[0]) == model.n_components
+    chosen = next(r for r in rows if "<-" in r)
+    assert int(chosen[0]) == fitted and int(chosen[2]) == md["components_validated"]["succeeded"]
     # The rule's result is reproducible, and an explicit K still skips the sweep.
     again = tmp_path / "again.json"
     argv2 = ["fit", str(data), "--out", str(again), "--k-range", "2:14", "--success-queries", "8"]
@@ -158,3 +166,30 @@ def test_fit_cli_bad_inputs(trained, tmp_path, capsys) -> None:
     assert main(["fit", str(data), "--out", out, "--k-range", "900:990", "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "more than" in err[0]
+
+
+def test_components_whose_mean_grasp_fails_are_dropped(trained) -> None:
+    _, data, ds = trained
+    fit = fit_dataset(ds, components="cv", k_range=(1, 12), k_step=11, seed=0)
+    # K = 1: the mean of the training set, de-normalized and decoded like the planner does.
+    pose, _ = component_mean_grasps(fit.model_for(1))
+    np.testing.assert_allclose(pose[0, :3], ds.hand_pose[:, :3].mean(axis=0), atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(pose[:, 3:], axis=1), 1.0)
+    poses, outs = component_mean_grasps(fit.model_for(12))
+    masks = validate_components(fit, data, ks=[12])
+    full = fit.fits.gmms[12]
+    keep = masks[12]
+    assert keep.shape == (12,) and 0 < keep.sum() < 12  # both outcomes occur on this data
+    # Each verdict is the simulator's own, one grasp at a time.
+    ex = Executor(ExecutorSpec.from_metadata(ds.metadata, 0.001))
+    for c in range(12):
+        r, _ = ex.execute(poses[c], outs[c])
+        assert (r["feasible"] and r["collision_free"] and r["force_closure"]) == keep[c]
+    pruned = fit.model_for(12)
+    assert pruned.n_components == keep.sum()
+    np.testing.assert_allclose(pruned.priors.sum(), 1.0)
+    np.testing.assert_allclose(pruned.means, full.means_[keep])
+    assert pruned.metadata["components_validated"]["fitted"] == 12
+    # validate=False: the paper's mixture, every component.
+    success_scores(fit, data, ks=[12], queries=4, validate=False)
+    assert fit.model_for(12).n_components == 12

@@ -184,10 +184,12 @@ SUCCESS_K_RANGE = (10, 80)
 SUCCESS_K_STEP = 10
 
 _FIT_EPILOG = """K rules (--components):
-  success  fit the sweep, then execute every K's planned grasps in the simulator on
-           --success-queries held-out queries (seed --seed + 7919, never the evaluation's
-           default 0; the geometry check on) and keep the K with the highest success
-           (default; FINDINGS.md: BIC picks far too few components for grasp data)
+  success  fit the sweep; execute each component's mean grasp in the simulator and keep
+           the components whose mean succeeds (--keep-all-components: keep them all);
+           then execute every K's planned grasps on --success-queries held-out queries
+           (seed --seed + 7919, never the evaluation's default 0; the geometry check on)
+           and keep the K with the highest success (default; FINDINGS.md: BIC picks far
+           too few components for grasp data)
   auto     largest K whose CV held-out log-likelihood is within one standard error of
            the best (no simulation)
   cv       K of the best CV held-out log-likelihood
@@ -233,6 +235,12 @@ def _fit_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help=f"success rule: held-out queries evaluated per K (default {SUCCESS_QUERIES})",
     )
+    p.add_argument(
+        "--keep-all-components",
+        action="store_true",
+        help="success rule: keep the components whose mean grasp fails in the simulator "
+        "(the paper's mixture; by default they are dropped)",
+    )
 
 
 def _fit(args: argparse.Namespace) -> int:
@@ -273,13 +281,16 @@ def _fit_by_success(args: argparse.Namespace) -> int:
             seed=seed,
             workers=args.workers,
             progress=not args.no_progress,
+            validate=not args.keep_all_components,
         )
     t_success = time.perf_counter() - t0 - t_sweep
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     model.save(args.out)
-    print("K  success")
+    masks = result.component_masks
+    print("K  success  kept")
     for kk in sorted(scores):
-        print(f"{kk:<3}{scores[kk]:8.1%}{'  <-' if kk == k else ''}")
+        kept = int(masks[kk].sum()) if kk in masks else kk
+        print(f"{kk:<3}{scores[kk]:8.1%}{kept:6d}{'  <-' if kk == k else ''}")
     print(
         f"K = {k} (success on {args.success_queries} queries, seed {seed}; auto would pick "
         f"{result.k}) on {len(ds)} grasps, {args.encoding}: sweep {t_sweep:.0f} s, success "

@@ -1380,6 +1380,77 @@ def _planned_runs(
 SUCCESS_SEED = 7919
 
 
+def component_mean_grasps(model) -> tuple[np.ndarray, np.ndarray]:
+    """Each component's mean as a grasp: palm pose (object frame) and model outputs.
+
+    Parameters
+    ----------
+    model : graspgmm.GmmModel
+        With an orientation encoding (position, encoded orientation, then the outputs).
+
+    Returns
+    -------
+    poses : ndarray, shape (K, 7)
+    outputs : ndarray, shape (K, n_out)
+    """
+    enc = model.orientation_encoding
+    if enc is None:
+        raise EvaluationError("the model has no orientation encoding: its means are no poses")
+    x = model.means * model.scale + model.mean  # physical units: z * scale + mean
+    q = x[:, model.query_dims]
+    quat = graspgmm.decode_orientation(q[:, 3:], enc)
+    return np.c_[q[:, :3], quat], x[:, model.output_dims]
+
+
+def validate_components(
+    fit_result,
+    dataset_path,
+    ks=None,
+    *,
+    workers: int = 1,
+    max_penetration: float = DEFAULT_MAX_PENETRATION,
+    progress: bool = False,
+) -> dict[int, np.ndarray]:
+    """Execute every component's mean grasp; the model of each K keeps the ones that succeed.
+
+    A Gaussian fitted to grasps from two sides of a thin part has a mean that grasps neither
+    (on the GraspIt! P-51 at K = 160, 90 of 160 means fail), and the planner's projection lands
+    near that mean. The masks go to ``fit_result.component_masks``, so that
+    :meth:`~graspgmm.fitting.FitResult.model_for` exports only the kept components (priors
+    renormalized; metadata ``components_validated``). A K whose means all fail keeps all.
+
+    Parameters
+    ----------
+    fit_result : graspgmm.fitting.FitResult
+    dataset_path : path
+        The training set the fit used (its metadata name the hand, object and contact model).
+    ks : iterable of int, optional
+        Default: every K fitted.
+    workers, max_penetration, progress
+        As in :func:`evaluate`.
+
+    Returns
+    -------
+    dict of int to ndarray of bool, shape (K,)
+    """
+    fits = fit_result.fits
+    ks = fits.ks.tolist() if ks is None else [int(k) for k in ks]
+    fit_result.component_masks.clear()
+    models = [fit_result.model_for(k) for k in ks]
+    _, _, ds, _ = _load_inputs(None, dataset_path, models[0])
+    grasps = [component_mean_grasps(m) for m in models]
+    poses = np.concatenate([g[0] for g in grasps])
+    outputs = np.concatenate([g[1] for g in grasps])
+    spec = ExecutorSpec.from_metadata(ds.metadata, max_penetration)
+    ok = _success(execute_all(spec, poses, outputs, workers, progress, desc="validate components"))
+    masks, a = {}, 0
+    for k in ks:
+        masks[k] = ok[a : a + k]
+        a += k
+    fit_result.component_masks.update(masks)
+    return masks
+
+
 def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, float]:
     """Planned-grasp success per K of a sweep, for ``choose_k(sweep, "scores", scores=...)``.
 
@@ -1397,7 +1468,10 @@ def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, flo
         Options of :func:`planned_success` (:data:`PLANNED_OPTIONS`: ``queries``, ``seed``,
         ``sigma``, ``workers``, ``check_geometry``, ...). ``seed`` defaults to
         :data:`SUCCESS_SEED`, not :func:`evaluate`'s 0, so that K is not chosen on the
-        final report's queries; ``progress`` defaults to False.
+        final report's queries; ``progress`` defaults to False. ``validate`` (default True)
+        first runs :func:`validate_components`, so that each K is scored, and exported, with
+        the components whose mean grasp succeeds; False keeps every component (the paper's
+        mixture).
 
     Returns
     -------
@@ -1408,6 +1482,7 @@ def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, flo
     EvaluationError
         Unknown options, an empty ``ks``, a K the sweep did not fit, bad option values.
     """
+    validate = bool(kwargs.pop("validate", True))
     unknown = sorted(set(kwargs) - set(PLANNED_OPTIONS))
     if unknown:
         raise EvaluationError(
@@ -1431,6 +1506,17 @@ def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, flo
         opts["queries"], opts["workers"], opts["seed"], opts["sigma"], opts["max_penetration"]
     )
     opts.update(queries=queries, workers=workers)
+    if validate:
+        validate_components(
+            fit_result,
+            dataset_path,
+            ks,
+            workers=workers,
+            max_penetration=opts["max_penetration"],
+            progress=opts["progress"],
+        )
+    else:
+        fit_result.component_masks.clear()
     models = [fit_result.model_for(k) for k in ks]
     _, _, ds, ds_path = _load_inputs(None, dataset_path, models[0])
     runs = _planned_runs(models, ds, ds_path, **opts)
@@ -1470,6 +1556,7 @@ def fit_model_by_success(fit_result, dataset_path, **kwargs) -> tuple:
         "ks": sorted(scores),
         "success": [float(scores[kk]) for kk in sorted(scores)],
         "k_likelihood": int(fit_result.k),
+        "validated": bool(kwargs.get("validate", True)),
     }
     return k, scores, fit_result.model_for(k, rule="success")
 

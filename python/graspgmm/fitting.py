@@ -62,6 +62,7 @@ from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -630,6 +631,9 @@ class FitResult:
     base_metadata: dict = field(repr=False, default_factory=dict)
     #: The ``geometry`` section every exported model carries (None: none).
     geometry: dict | None = field(repr=False, default=None)
+    #: Per K, which components :meth:`model_for` keeps (bool, shape (K,)), set by
+    #: :func:`graspgmm.evaluation.validate_components`; a K without a mask keeps all.
+    component_masks: dict = field(repr=False, default_factory=dict)
 
     def model_for(self, k: int, rule: str = "sweep") -> graspgmm.GmmModel:
         """The full-data fit of the sweep at K, exported like :attr:`model`.
@@ -641,9 +645,26 @@ class FitResult:
         i = res.index(k)
         gmm = res.gmms[int(k)]
         md = dict(self.base_metadata)
+        keep = self.component_masks.get(int(k))
+        if keep is not None:
+            md["components_validated"] = {
+                "fitted": int(k),
+                "succeeded": int(keep.sum()),
+                "rule": "the component's mean grasp, executed, is feasible, collision-free "
+                "and force-closure; all are kept when none is",
+            }
+        if keep is not None and keep.any() and not keep.all():
+            # A mixture of the kept components, priors renormalized to sum to 1.
+            w = np.asarray(gmm.weights_)[keep]
+            gmm = SimpleNamespace(
+                weights_=w / w.sum(),
+                means_=np.asarray(gmm.means_)[keep],
+                covariances_=np.asarray(gmm.covariances_)[keep],
+                converged_=gmm.converged_,
+            )
         md.update(
             {
-                "n_components": int(k),
+                "n_components": len(gmm.weights_),
                 "k_rule": rule,
                 "bic": float(res.bic[i]),
                 "cv_log_likelihood": float(res.cv_mean[i]),
