@@ -169,3 +169,40 @@ def test_distinct_optima_count_symmetric_copies_once():
     pose, joints = np.vstack([pose, pose[:1]]), np.vstack([joints, np.full((1, 8), 0.5)])
     assert distinct_optima(pose, joints, obj).max() + 1 == 2
     assert distinct_optima(pose, joints).max() + 1 == 8
+
+
+@pytest.mark.slow
+def test_stall_checks_stop_an_infeasible_start_and_leave_a_converging_one(hand):
+    """Cuboid start 4 (seed 0) is still infeasible at iteration 40 and would run to max_iter."""
+    obj = cuboid()
+    checks = NlpSettings().stall_checks
+    assert checks == ((40, 1.0), (100, 0.01))
+    on, off = GraspNLP(hand, obj), GraspNLP(hand, obj, NlpSettings(stall_checks=()))
+
+    def x0(i):
+        return initial_guess(hand, obj, np.random.default_rng([0, i]))
+
+    stalled = on.solve(x0(4))
+    assert stalled["stalled"] and stalled["status"] == 5  # IPOPT's User_Requested_Stop
+    assert not stalled["converged"] and stalled["iterations"] == 40
+    assert on._best_inf_pr > 1.0
+    full = off.solve(x0(4))
+    assert not full["stalled"] and full["status"] == -1  # Maximum_Iterations_Exceeded
+    assert full["iterations"] == NlpSettings().max_iter
+    # start 0 converges in 71 iterations: the checks do not touch it
+    a, b = on.solve(x0(0)), off.solve(x0(0))
+    assert a["converged"] and not a["stalled"] and a["status"] == b["status"]
+    assert a["iterations"] == b["iterations"] > checks[0][0]  # past the first check
+    np.testing.assert_array_equal(a["x"], b["x"])
+
+
+def test_stall_checks_argument():
+    import argparse
+
+    from graspgmm.argtypes import stall_checks
+
+    assert stall_checks("40:1,100:0.01") == ((40, 1.0), (100, 0.01))
+    assert stall_checks("off") == ()
+    for bad in ("40", "0:1", "40:-1", "40:1,"):
+        with pytest.raises(argparse.ArgumentTypeError, match="K:X"):
+            stall_checks(bad)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["nonneg_int", "positive_float", "positive_int"]
+__all__ = ["nonneg_int", "positive_float", "positive_int", "stall_checks"]
 
 
 def positive_int(text: str) -> int:
@@ -38,3 +38,23 @@ def positive_float(text: str) -> float:
     if not (v > 0 and v < float("inf")):
         raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text}")
     return v
+
+
+def stall_checks(text: str) -> tuple:
+    """``off`` (none) or comma-separated ``K:X``: iteration ``K >= 1``, infeasibility ``X > 0``."""
+    if text.strip().lower() in ("off", "none", ""):
+        return ()
+    out = []
+    for item in text.split(","):
+        try:
+            k_text, x_text = item.split(":")
+            k, x = int(k_text), float(x_text)
+        except ValueError:
+            k, x = 0, 0.0
+        if k < 1 or not (0.0 < x < float("inf")):
+            raise argparse.ArgumentTypeError(
+                f"expected 'off' or K:X[,K:X...] (iteration K >= 1, infeasibility X > 0), "
+                f"got {text!r}"
+            )
+        out.append((k, x))
+    return tuple(out)

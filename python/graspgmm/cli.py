@@ -17,6 +17,7 @@ from pathlib import Path
 from graspgmm.argtypes import nonneg_int as _nonneg_int
 from graspgmm.argtypes import positive_float as _positive_float
 from graspgmm.argtypes import positive_int as _positive_int
+from graspgmm.argtypes import stall_checks as _stall_checks
 
 __all__ = ["SUBCOMMANDS", "main", "register"]
 
@@ -66,6 +67,15 @@ def _generate_arguments(p: argparse.ArgumentParser) -> None:
         metavar="DEG",
         help="--hand icub, not in the paper: keep the palm within DEG of its start's direction "
         "from the object's centre, for more distinct optima at a higher solve time (default off)",
+    )
+    p.add_argument(
+        "--stall-checks",
+        type=_stall_checks,
+        default=None,
+        metavar="K:X[,K:X...]|off",
+        help="--hand icub: stop an IPOPT start whose primal infeasibility has not once been "
+        "at most X by iteration K (default 40:1,100:0.01; off: run every start to "
+        "convergence or the iteration limit)",
     )
     p.add_argument(
         "--out",
@@ -189,7 +199,9 @@ _FIT_EPILOG = """K rules (--components):
            then execute every K's planned grasps on --success-queries held-out queries
            (seed --seed + 7919, never the evaluation's default 0; the geometry check on)
            and keep the K with the highest success (default; FINDINGS.md: BIC picks far
-           too few components for grasp data)
+           too few components for grasp data); last, the planner threshold sigma in
+           1, 0.5, 0.2, 0.1 by the same queries at that K, stored in the model
+           (metadata planner_sigma, the planner's default)
   auto     largest K whose CV held-out log-likelihood is within one standard error of
            the best (no simulation)
   cv       K of the best CV held-out log-likelihood
@@ -291,6 +303,12 @@ def _fit_by_success(args: argparse.Namespace) -> int:
     for kk in sorted(scores):
         kept = int(masks[kk].sum()) if kk in masks else kk
         print(f"{kk:<3}{scores[kk]:8.1%}{kept:6d}{'  <-' if kk == k else ''}")
+    ss = model.metadata.get("sigma_success")
+    if ss:
+        print("sigma  success")
+        best = model.metadata["planner_sigma"]
+        for sg, sc in zip(ss["sigmas"], ss["success"], strict=True):
+            print(f"  {sg:<5g}{sc:7.1%}{'  <-' if sg == best else ''}")
     print(
         f"K = {k} (success on {args.success_queries} queries, seed {seed}; auto would pick "
         f"{result.k}) on {len(ds)} grasps, {args.encoding}: sweep {t_sweep:.0f} s, success "

@@ -138,6 +138,21 @@ class NlpSettings:
         The Lagrangian Hessian IPOPT uses: ``"bfgs"``, a dense damped-BFGS estimate
         updated here from the analytic gradients (:meth:`GraspNLP.hessian`), or
         ``"lbfgs"``, IPOPT's own limited-memory approximation.
+    stall_checks : tuple of (int, float)
+        Not IPOPT's own: a start is stopped early when it is not getting feasible. Each
+        pair ``(k, x)`` stops a start whose primal infeasibility (IPOPT's ``inf_pr``, the
+        largest constraint violation) has not once been at most ``x`` by iteration ``k``:
+        :meth:`GraspNLP.intermediate` returns False, IPOPT ends with status 5
+        (``User_Requested_Stop``) and the result says ``stalled``. ``()`` disables it.
+        Default ``((40, 1.0), (100, 0.01))``, from per-iteration traces of 400 starts per
+        object (docs/icub-generation.md): of the starts that end verified, 99 % have been
+        at ``inf_pr <= 1`` by iteration 36 and at ``<= 0.01`` by iteration 93, while most
+        starts that run to ``max_iter`` have not. The stops come before the median solve
+        ends, so they lower the all-starts median; a lower ``max_iter`` would not, short of
+        cutting the slow verified solves. On 1,500 starts (seed 0) they stopped 337
+        (cylinder) and 420 (cuboid) starts, cost 18 of 1,013 and 8 of 886 verified grasps,
+        and brought the all-starts CPU median from 0.267 to 0.214 s and from 0.390 to
+        0.240 s. CLI: ``--stall-checks``.
     ipopt_options : tuple of (str, value)
         Further IPOPT options.
     palm_cone_deg : float or None
@@ -167,6 +182,7 @@ class NlpSettings:
     max_iter: int = 300
     position_scale: float = 30.0
     ipopt_options: tuple = ()
+    stall_checks: tuple = ((40, 1.0), (100, 0.01))
     palm_cone_deg: float | None = None
     hessian: str = "bfgs"
     tol: float = 1e-5
@@ -177,6 +193,7 @@ class NlpSettings:
         """Settings as a JSON-ready dict."""
         out = asdict(self)
         out["ipopt_options"] = [list(o) for o in self.ipopt_options]
+        out["stall_checks"] = [[int(k), float(x)] for k, x in self.stall_checks]
         return out
 
 
@@ -644,9 +661,22 @@ class GraspNLP:
         """Constraint Jacobian values in :meth:`jacobianstructure` order, shape (nnz,)."""
         return self._evaluate(x)["jac"]
 
-    def intermediate(self, alg_mod, iter_count, *args) -> bool:
-        """IPOPT's per-iteration callback: records the iteration count."""
+    def intermediate(self, alg_mod, iter_count, obj_value, inf_pr, *args) -> bool:
+        """IPOPT's per-iteration callback: records the iteration, stops stalled starts.
+
+        Returns False (IPOPT stops with ``User_Requested_Stop``) when, for a pair ``(k, x)``
+        of ``settings.stall_checks``, the iteration is at least ``k`` and ``inf_pr`` has
+        not once been at most ``x``. The smallest ``inf_pr`` so far only decreases, so
+        the test at the first iteration past ``k`` decides. IPOPT reports the original
+        problem's ``inf_pr`` in its restoration phase too (and calls this twice with the
+        same count when leaving it), so every iteration counts the same way.
+        """
         self._iterations = int(iter_count)
+        self._best_inf_pr = min(self._best_inf_pr, float(inf_pr))
+        for k, x in self.settings.stall_checks:
+            if iter_count >= k and self._best_inf_pr > x:
+                self._stalled = True
+                return False
         return True
 
     def hessianstructure(self) -> tuple[np.ndarray, np.ndarray]:
@@ -735,8 +765,9 @@ class GraspNLP:
         Returns
         -------
         dict
-            ``x`` (n_vars,), ``status`` (IPOPT code; 0 solved, 1 acceptable), ``converged``
-            (bool), ``solve_time`` (s, wall clock of IPOPT and the callbacks),
+            ``x`` (n_vars,), ``status`` (IPOPT code; 0 solved, 1 acceptable, 5 stopped by
+            ``settings.stall_checks``), ``converged`` (bool), ``stalled`` (bool, stopped by
+            ``settings.stall_checks``), ``solve_time`` (s, wall clock of IPOPT and the callbacks),
             ``solve_cpu_time`` (s, this process's CPU time), ``iterations``, ``objective``,
             ``max_violation`` and the evaluated ``contacts`` (3, 3), ``normals`` (3, 3),
             ``tau`` (8,).
@@ -780,7 +811,7 @@ class GraspNLP:
             problem.add_option("nlp_scaling_method", "user-scaling")
         for name, value in s.ipopt_options:
             problem.add_option(name, value)
-        self._iterations = 0
+        self._iterations, self._best_inf_pr, self._stalled = 0, np.inf, False
         t0, c0 = time.perf_counter(), time.process_time()
         x, info = problem.solve(x0)
         elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -790,6 +821,7 @@ class GraspNLP:
             "x": np.asarray(x),
             "status": int(info["status"]),
             "converged": int(info["status"]) in (0, 1),
+            "stalled": self._stalled,
             "solve_time": elapsed,
             "solve_cpu_time": cpu,
             "iterations": self._iterations,
@@ -1210,7 +1242,8 @@ def generate_icub(args) -> int:
     args : argparse.Namespace
         With ``object`` (``cylinder``, ``cuboid`` or ``sq:a1,a2,a3,eps1,eps2``),
         ``candidates`` (the starts), ``out``, ``seed``, ``workers``, ``mass``,
-        ``chunk_size``, ``no_progress`` and optionally ``mu`` and ``palm_cone_deg``.
+        ``chunk_size``, ``no_progress`` and optionally ``mu``, ``palm_cone_deg`` and
+        ``stall_checks``.
 
     Returns
     -------
@@ -1231,6 +1264,8 @@ def generate_icub(args) -> int:
         kw["mu"] = float(args.mu)
     if getattr(args, "palm_cone_deg", None) is not None:
         kw["palm_cone_deg"] = float(args.palm_cone_deg)
+    if getattr(args, "stall_checks", None) is not None:
+        kw["stall_checks"] = tuple(args.stall_checks)
     settings = NlpSettings(**kw)
     task = ICubOptimizationTask(args.object, mass=getattr(args, "mass", 0.1), settings=settings)
     ds = run(
