@@ -9,10 +9,12 @@ import pytest
 import graspgmm
 from graspgmm.cli import SUCCESS_K_STEP, SUCCESS_QUERIES, build_parser, main
 from graspgmm.evaluation import (
+    SIGMA_GRID,
     SUCCESS_SEED,
     EvaluationError,
     Executor,
     ExecutorSpec,
+    choose_sigma,
     component_mean_grasps,
     evaluate,
     planned_success,
@@ -139,8 +141,16 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     assert fitted == max(sorted(scores), key=lambda k: scores[k])
     kept = md["components_validated"]["succeeded"] or fitted  # none succeeded: all kept
     assert model.n_components == kept <= fitted
+    # sigma by success at that K, carried by the model and used by its planner by default.
+    sigma = md["planner_sigma"]
+    ss = md["sigma_success"]
+    assert ss["sigmas"] == sorted(SIGMA_GRID, reverse=True) and sigma in ss["sigmas"]
+    assert ss["success"][ss["sigmas"].index(sigma)] == max(ss["success"])
+    assert graspgmm.Planner(model).sigma == sigma
+    assert graspgmm.Planner(model, sigma=1.0).sigma == 1.0
     printed = capsys.readouterr().out
     assert "pybullet" not in printed  # PyBullet's banner goes to stderr
+    assert "sigma  success" in printed
     rows = [r.split() for r in printed.splitlines() if r[:1].isdigit()]
     assert [int(r[0]) for r in rows] == ks
     chosen = next(r for r in rows if "<-" in r)
@@ -193,3 +203,22 @@ def test_components_whose_mean_grasp_fails_are_dropped(trained) -> None:
     # validate=False: the paper's mixture, every component.
     success_scores(fit, data, ks=[12], queries=4, validate=False)
     assert fit.model_for(12).n_components == 12
+
+
+def test_sigma_is_chosen_by_success_and_travels_with_the_model(trained) -> None:
+    _, data, ds = trained
+    fit = fit_dataset(ds, components="cv", k_range=(6, 6), k_step=1, seed=0)
+    sigma, scores = choose_sigma(fit, data, 6, sigmas=(1.0, 0.3), queries=10, seed=3)
+    assert sorted(scores) == [0.3, 1.0]
+    for s in (0.3, 1.0):  # the light path at that sigma, on the same queries
+        alone = planned_success(model=fit.model_for(6), dataset=data, sigma=s, queries=10, seed=3)
+        assert scores[s] == alone["summary"]["success_rate"]
+    best = max(scores.values())
+    assert sigma == max(s for s in scores if scores[s] == best)  # ties keep the larger sigma
+    model = fit.model_for(6)
+    assert model.metadata["planner_sigma"] == sigma
+    # evaluate() without sigma plans with the model's.
+    light = planned_success(model=model, dataset=data, queries=4, seed=3)
+    assert light["summary"]["sigma"] == sigma
+    with pytest.raises(EvaluationError, match="sigmas"):
+        choose_sigma(fit, data, 6, sigma=0.5)

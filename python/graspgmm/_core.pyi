@@ -131,7 +131,7 @@ class Planner:
     def __new__(
         cls,
         model: GmmModel,
-        sigma: float = 1.0,
+        sigma: float | None = None,
         *,
         check_geometry: bool = True,
         max_attempts: int = 4,
@@ -143,7 +143,7 @@ class Planner:
     @staticmethod
     def load(
         path: str | PathLike[str],
-        sigma: float = 1.0,
+        sigma: float | None = None,
         *,
         check_geometry: bool = True,
         max_attempts: int = 4,

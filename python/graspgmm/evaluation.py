@@ -798,7 +798,7 @@ def _check_run_options(queries, workers, seed, sigma, max_penetration) -> tuple[
     workers = _check_positive_int("workers", workers)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise EvaluationError(f"seed must be a non-negative integer, got {seed!r}")
-    if not (np.isfinite(sigma) and sigma > 0):
+    if sigma is not None and not (np.isfinite(sigma) and sigma > 0):
         raise EvaluationError(f"sigma must be a positive finite number, got {sigma}")
     if not (np.isfinite(max_penetration) and max_penetration >= 0):
         raise EvaluationError(f"max penetration must be finite and >= 0, got {max_penetration}")
@@ -875,7 +875,7 @@ def _make_planner(
     # PyBullet's collision-free rate of checked plans from 82% to 99% (docs/results.md).
     return graspgmm.Planner(
         model,
-        sigma=float(sigma),
+        sigma=None if sigma is None else float(sigma),
         check_geometry=bool(check_geometry),
         max_attempts=int(max_attempts),
         max_penetration=0.5 * float(max_penetration),
@@ -941,7 +941,7 @@ def _plan_summary(
         "components": int(model.n_components),
         "training_size": int(meta.get("training_size", len(ds))),
         "encoding": model.orientation_encoding,
-        "sigma": float(opts["sigma"]),
+        "sigma": float(planner.sigma),
         "seed": int(opts["seed"]),
         "success_rate": _rate(ok),
         "force_closure_rate": _rate(plan_nom[:, _COL["force_closure"]] > 0),
@@ -985,7 +985,7 @@ def evaluate(
     dataset: str | os.PathLike | None = None,
     queries: int = 3000,
     seed: int = 0,
-    sigma: float = 1.0,
+    sigma: float | None = None,
     workers: int = 1,
     noise_pos: float = DEFAULT_NOISE_POS,
     noise_rot_deg: float = DEFAULT_NOISE_ROT_DEG,
@@ -1235,7 +1235,7 @@ def planned_success(
     dataset: str | os.PathLike | None = None,
     queries: int = 300,
     seed: int = 0,
-    sigma: float = 1.0,
+    sigma: float | None = None,
     workers: int = 1,
     max_penetration: float = DEFAULT_MAX_PENETRATION,
     min_distance: float = DEFAULT_MIN_DISTANCE,
@@ -1523,19 +1523,78 @@ def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, flo
     return {k: r["summary"]["success_rate"] for k, r in zip(ks, runs, strict=True)}
 
 
-def fit_model_by_success(fit_result, dataset_path, **kwargs) -> tuple:
-    """Choose K of a sweep by :func:`success_scores` and export that K's model.
+#: The planner thresholds :func:`choose_sigma` tries, the paper's first.
+SIGMA_GRID = (1.0, 0.5, 0.2, 0.1)
+
+
+def choose_sigma(
+    fit_result, dataset_path, k: int, sigmas=SIGMA_GRID, **kwargs
+) -> tuple[float, dict[float, float]]:
+    """The planner threshold σ by grasp success, for the model of K ``k``.
+
+    With validated components (:func:`validate_components`) a projection that lands nearer the
+    mean grasp succeeds more often: at the K of Table I, σ = 0.2 raised success over σ = 1 on
+    every Barrett object measured (docs/results.md). σ is chosen like K, by
+    :func:`planned_success` on held-out queries (seed :data:`SUCCESS_SEED` by default), and
+    the model carries it: ``fit_result.base_metadata["planner_sigma"]``, which the planner
+    uses by default (ties keep the larger σ, the paper's side).
+
+    Parameters
+    ----------
+    fit_result : graspgmm.fitting.FitResult
+    dataset_path : path
+    k : int
+        A K of the sweep.
+    sigmas : iterable of float
+    **kwargs
+        Options of :func:`planned_success` except ``sigma`` (``queries``, ``seed``, ...).
+
+    Returns
+    -------
+    sigma : float
+    scores : dict of float to float
+    """
+    if "sigma" in kwargs:
+        raise EvaluationError("choose_sigma: pass the candidates as `sigmas`, not `sigma`")
+    sigmas = sorted({float(s) for s in sigmas}, reverse=True)
+    if not sigmas:
+        raise EvaluationError("choose_sigma: no sigma to evaluate")
+    fit_result.base_metadata.pop("planner_sigma", None)
+    model = fit_result.model_for(k)
+    opts = {"seed": SUCCESS_SEED, "progress": False, **kwargs}
+    scores = {
+        s: planned_success(model=model, dataset=dataset_path, sigma=s, **opts)["summary"][
+            "success_rate"
+        ]
+        for s in sigmas
+    }
+    best = max(sigmas, key=lambda s: (scores[s], s))
+    fit_result.base_metadata["planner_sigma"] = best
+    fit_result.base_metadata["sigma_success"] = {
+        "sigmas": sigmas,
+        "success": [float(scores[s]) for s in sigmas],
+    }
+    return best, scores
+
+
+def fit_model_by_success(fit_result, dataset_path, sigmas=SIGMA_GRID, **kwargs) -> tuple:
+    """Choose K of a sweep by :func:`success_scores`, then σ by :func:`choose_sigma`, and
+    export that K's model.
 
     The model's metadata get ``k_rule = "success"`` and ``k_success``: the queries, the seed,
-    the K evaluated, their success rates and the K the likelihood rule of the fit picked.
+    the K evaluated, their success rates and the K the likelihood rule of the fit picked; and
+    ``planner_sigma`` and ``sigma_success``.
 
     Parameters
     ----------
     fit_result : graspgmm.fitting.FitResult
         A sweep (:func:`graspgmm.fitting.fit_dataset` with a rule, not an explicit K).
     dataset_path : path
+    sigmas : iterable of float or None
+        Candidates for σ, tried at the chosen K; None keeps σ = 1 (no ``planner_sigma``).
     **kwargs
-        Passed to :func:`success_scores` (``ks`` and the options of :func:`planned_success`).
+        Passed to :func:`success_scores` (``ks``, ``validate`` and the options of
+        :func:`planned_success`; K is scored at ``sigma``, by default 1).
 
     Returns
     -------
@@ -1547,8 +1606,13 @@ def fit_model_by_success(fit_result, dataset_path, **kwargs) -> tuple:
 
     if fit_result.sweep is None:
         raise EvaluationError("choosing K by success needs a sweep, not an explicit K")
+    for key in ("planner_sigma", "sigma_success"):
+        fit_result.base_metadata.pop(key, None)
     scores = success_scores(fit_result, dataset_path, **kwargs)
     k = choose_k(fit_result.sweep, "scores", scores=scores)
+    if sigmas is not None:
+        opts = {k_: v for k_, v in kwargs.items() if k_ not in ("ks", "validate", "sigma")}
+        choose_sigma(fit_result, dataset_path, k, sigmas, **opts)
     sig = inspect.signature(planned_success).parameters
     fit_result.base_metadata["k_success"] = {
         "queries": int(kwargs.get("queries", sig["queries"].default)),
@@ -1788,7 +1852,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--queries", type=positive_int, default=3000, help="(default 3000)")
     p.add_argument("--seed", type=nonneg_int, default=0, help="query seed (default 0)")
-    p.add_argument("--sigma", type=float, default=1.0, help="planner threshold (default 1)")
+    p.add_argument(
+        "--sigma",
+        type=float,
+        default=None,
+        help="planner threshold (default: the sigma the model was validated with, "
+        "metadata planner_sigma, else the paper's 1)",
+    )
     p.add_argument(
         "--workers",
         type=positive_int,

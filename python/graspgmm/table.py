@@ -293,8 +293,10 @@ class TableOptions:
     encoding : str
     seed : int
         Seed of generation, fitting and evaluation.
-    sigma : float
-        The planner's threshold.
+    sigma : float or None
+        The planner's threshold; None (default): with ``components="success"``, chosen by
+        success at the chosen K (:func:`graspgmm.evaluation.choose_sigma`) and carried by the
+        model, else the paper's 1.
     lift_queries : int
         Queries run through the lift test in each evaluation.
     workers : int
@@ -318,7 +320,7 @@ class TableOptions:
     k_step: int = DEFAULT_K_STEP
     encoding: str = "rot6"
     seed: int = 0
-    sigma: float = 1.0
+    sigma: float | None = None
     lift_queries: int = DEFAULT_LIFT_QUERIES
     workers: int = 1
     graspit_dir: Path | None = None
@@ -606,21 +608,25 @@ def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
     info: dict = {"k": int(result.k), "rule": result.rule}
     model = result.model
     if success:
-        from graspgmm.evaluation import success_scores
+        from graspgmm.evaluation import choose_sigma, success_scores
 
+        run = {
+            "queries": opts.success_queries,
+            "seed": opts.seed + SUCCESS_SEED_OFFSET,
+            "workers": opts.workers,
+        }
         with _quiet_stdout():
-            scores = success_scores(
-                result,
-                data,
-                queries=opts.success_queries,
-                seed=opts.seed + SUCCESS_SEED_OFFSET,
-                workers=opts.workers,
-                sigma=opts.sigma,
-            )
-        k = choose_k(result.sweep, "scores", scores=scores)
+            scores = success_scores(result, data, sigma=opts.sigma, **run)
+            k = choose_k(result.sweep, "scores", scores=scores)
+            if opts.sigma is None:
+                sigma, sigma_scores = choose_sigma(result, data, k, **run)
         model = result.model_for(k, rule="success")
         info = {"k": int(k), "rule": "success", "k_auto": int(result.k)}
         info["scores"] = {str(kk): float(v) for kk, v in sorted(scores.items())}
+        info["components_kept"] = int(model.n_components)
+        if opts.sigma is None:
+            info["sigma"] = float(sigma)
+            info["sigma_scores"] = {f"{s:g}": float(v) for s, v in sorted(sigma_scores.items())}
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.stem}.{os.getpid()}.tmp.json")
     model.save(tmp)
@@ -845,6 +851,8 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         "components": opts.components,
         "success_queries": opts.success_queries if opts.components == "success" else None,
         "sigma": opts.sigma if opts.components == "success" else None,
+        # 2: the success rule validates components and chooses sigma (the fit is redone).
+        "success_rule": 2 if opts.components == "success" else None,
         "k_range": list(opts.k_range),
         "k_step": opts.k_step,
         "encoding": opts.encoding,
@@ -1025,7 +1033,8 @@ def render_markdown(
         "## Table I (issue 6): `graspgmm table`",
         "",
         f"Written by `graspgmm table` ({time.strftime('%Y-%m-%d', time.gmtime())}). Settings: "
-        f"{opts.queries} evaluation queries (seed {opts.seed}, σ = {opts.sigma:g}), "
+        f"{opts.queries} evaluation queries (seed {opts.seed}, "
+        f"σ = {'by success' if opts.sigma is None else format(opts.sigma, 'g')}), "
         f"lift test on the first {opts.lift_queries} queries; {comp}; `{opts.encoding}` "
         f"encoding; generator sizes (lattice candidates, iCub IPOPT starts): {sizes}; "
         f"{opts.workers} worker(s).",
@@ -1301,7 +1310,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=nonneg_int, default=0, help="seed of every step (default 0)")
     p.add_argument(
-        "--sigma", type=positive_float, default=1.0, help="planner threshold (default 1)"
+        "--sigma",
+        type=positive_float,
+        default=None,
+        help="planner threshold (default: with --components success, chosen by success at "
+        "the chosen K and stored in the model; else 1)",
     )
     p.add_argument(
         "--lift-queries",

@@ -32,6 +32,11 @@ pub struct Metadata {
     /// Number of grasps the model was fitted on.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub training_size: Option<u64>,
+    /// The membership threshold σ the model was validated with (`graspgmm fit`'s success
+    /// rule chooses it): [`Planner::new`](crate::Planner::new) plans with it. `None`: the
+    /// paper's σ = 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planner_sigma: Option<f64>,
     /// Every other key.
     #[serde(flatten)]
     pub extra: Map<String, Value>,
@@ -186,6 +191,14 @@ impl GmmModel {
             symmetrize_checked(c, d, cov)?;
             if let Err(reason) = linalg::cholesky_lower(cov, d) {
                 return Err(ModelError::Covariance { component: c, reason });
+            }
+        }
+        if let Some(s) = metadata.planner_sigma {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(ModelError::Dims {
+                    field: "metadata.planner_sigma".into(),
+                    reason: format!("must be a positive number, found {s}"),
+                });
             }
         }
         Ok(Self {
@@ -473,6 +486,21 @@ mod tests {
         let m = random_pose_model(7, OrientationEncoding::Rot6, 1, 42);
         let back = GmmModel::from_json(&m.to_json()).unwrap();
         assert_eq!(m, back);
+    }
+
+    #[test]
+    fn planner_sigma_travels_with_the_model_and_must_be_positive() {
+        let mut m = crate::synthetic::random_pose_model(4, OrientationEncoding::Rot6, 1, 3);
+        assert_eq!(crate::Planner::new(m.clone()).unwrap().config().sigma, 1.0);
+        m.metadata.planner_sigma = Some(0.25);
+        let back = GmmModel::from_json(&m.to_json()).unwrap();
+        assert_eq!(back.metadata().planner_sigma, Some(0.25));
+        assert_eq!(crate::Planner::new(back).unwrap().config().sigma, 0.25);
+        let mut v: Value = serde_json::from_str(&m.to_json()).unwrap();
+        v["metadata"]["planner_sigma"] = Value::from(-1.0);
+        let bad = v.to_string();
+        let e = GmmModel::from_json(&bad).unwrap_err().to_string();
+        assert!(e.contains("metadata.planner_sigma"), "{e}");
     }
 
     #[test]

@@ -379,9 +379,15 @@ fn blocked(buf: &mut [Block], c: usize, e: usize, per: usize) -> &mut f64 {
 }
 
 impl Planner {
-    /// Precomputes a planner with the default configuration (`sigma = 1`).
+    /// Precomputes a planner with the default configuration, and the σ the model was
+    /// validated with ([`Metadata::planner_sigma`](crate::model::Metadata::planner_sigma); 1,
+    /// the paper's, when it has none).
     pub fn new(model: GmmModel) -> Result<Self, ModelError> {
-        Self::with_config(model, PlannerConfig::default())
+        let config = PlannerConfig {
+            sigma: model.metadata().planner_sigma.unwrap_or(1.0),
+            ..PlannerConfig::default()
+        };
+        Self::with_config(model, config)
     }
 
     /// Precomputes a planner. Errors with [`ModelError::Covariance`] when a query block is not

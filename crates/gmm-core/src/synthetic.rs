@@ -92,6 +92,7 @@ fn build(k: usize, dq: usize, dout: usize, encoding: Option<OrientationEncoding>
             hand: Some("synthetic".into()),
             object: Some("synthetic".into()),
             training_size: None,
+            planner_sigma: None,
             extra: Default::default(),
         },
     )

@@ -293,6 +293,12 @@ fn batch_poses(
     Ok((hands, objects, n, per_row_object))
 }
 
+/// The σ a planner of `model` uses when none is given: the one the model was validated with,
+/// else the paper's 1 (as `Planner::new`).
+fn default_sigma(model: &gmm_core::GmmModel) -> f64 {
+    model.metadata().planner_sigma.unwrap_or(1.0)
+}
+
 /// The constructor's keywords as the core's config (validated by `Planner::with_config`).
 #[allow(clippy::too_many_arguments)]
 fn planner_config(
@@ -335,19 +341,20 @@ impl PyPlanner {
 #[pymethods]
 impl PyPlanner {
     /// Precomputes a planner for `model`. A query is projected when its Mahalanobis distance to
-    /// every component exceeds `sigma` (the paper uses 1). When the model carries geometry and
+    /// every component exceeds `sigma`: by default the σ the model was validated with
+    /// (`metadata["planner_sigma"]`), else the paper's 1. When the model carries geometry and
     /// `check_geometry` is true, every plan is checked against the object and, if the placement
     /// penetrates by more than `max_penetration` (m), up to `max_attempts` tries are made on the
     /// next-nearest components, each with up to `backoff_steps` back-off repairs along the
     /// approach axis (`backoff_margin` m beyond the depth). Clearances are measured up to
     /// `clearance_horizon` (m).
     #[new]
-    #[pyo3(signature = (model, sigma=1.0, *, check_geometry=true, max_attempts=4, max_penetration=5e-4, clearance_horizon=5e-3, backoff_steps=0, backoff_margin=2e-3))]
+    #[pyo3(signature = (model, sigma=None, *, check_geometry=true, max_attempts=4, max_penetration=5e-4, clearance_horizon=5e-3, backoff_steps=0, backoff_margin=2e-3))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         model: &PyGmmModel,
-        sigma: f64,
+        sigma: Option<f64>,
         check_geometry: bool,
         max_attempts: usize,
         max_penetration: f64,
@@ -356,7 +363,7 @@ impl PyPlanner {
         backoff_margin: f64,
     ) -> PyResult<Self> {
         let config = planner_config(
-            sigma,
+            sigma.unwrap_or_else(|| default_sigma(&model.inner)),
             check_geometry,
             max_attempts,
             max_penetration,
@@ -369,12 +376,12 @@ impl PyPlanner {
 
     /// Loads a model file and precomputes a planner for it (keywords as for the constructor).
     #[staticmethod]
-    #[pyo3(signature = (path, sigma=1.0, *, check_geometry=true, max_attempts=4, max_penetration=5e-4, clearance_horizon=5e-3, backoff_steps=0, backoff_margin=2e-3))]
+    #[pyo3(signature = (path, sigma=None, *, check_geometry=true, max_attempts=4, max_penetration=5e-4, clearance_horizon=5e-3, backoff_steps=0, backoff_margin=2e-3))]
     #[allow(clippy::too_many_arguments)]
     fn load(
         py: Python<'_>,
         path: std::path::PathBuf,
-        sigma: f64,
+        sigma: Option<f64>,
         check_geometry: bool,
         max_attempts: usize,
         max_penetration: f64,
@@ -384,7 +391,7 @@ impl PyPlanner {
     ) -> PyResult<Self> {
         let model = gmm_core::GmmModel::load(path).map_err(model_error)?;
         let config = planner_config(
-            sigma,
+            sigma.unwrap_or_else(|| default_sigma(&model)),
             check_geometry,
             max_attempts,
             max_penetration,
