@@ -54,8 +54,12 @@ fn load() -> (String, GmmModel, Vec<[f64; 7]>) {
     }
 }
 
-fn configs() -> Vec<(&'static str, PlannerConfig)> {
-    let base = PlannerConfig::default();
+/// The configurations timed, each with the σ the model was validated with (as `Planner::new`).
+fn configs(model: &GmmModel) -> Vec<(&'static str, PlannerConfig)> {
+    let base = PlannerConfig {
+        sigma: model.metadata().planner_sigma.unwrap_or(1.0),
+        ..PlannerConfig::default()
+    };
     vec![
         (
             "unchecked",
@@ -84,9 +88,14 @@ fn configs() -> Vec<(&'static str, PlannerConfig)> {
 
 /// Per-call distribution over every query, repeated: a controller cares about the tail.
 fn latency_distribution(name: &str, model: &GmmModel, poses: &[[f64; 7]]) {
-    println!("{name}: {} queries", poses.len());
+    println!(
+        "{name}: {} queries, K = {}, sigma = {}",
+        poses.len(),
+        model.n_components(),
+        model.metadata().planner_sigma.unwrap_or(1.0)
+    );
     println!("latency (µs; includes ~20 ns of Instant::now): every call, and each query's best call");
-    for (label, config) in configs() {
+    for (label, config) in configs(model) {
         let planner = Planner::with_config(model.clone(), config).expect("valid");
         let mut ws = Workspace::new(&planner);
         let rounds = (200_000 / poses.len()).max(1);
@@ -154,7 +163,7 @@ fn bench_check(c: &mut Criterion) {
     let (name, model, poses) = load();
     latency_distribution(&name, &model, &poses);
     let mut group = c.benchmark_group("checked_plan");
-    for (label, config) in configs() {
+    for (label, config) in configs(&model) {
         let planner = Planner::with_config(model.clone(), config).expect("valid");
         let mut ws = Workspace::new(&planner);
         group.bench_function(BenchmarkId::from_parameter(label), |b| {
