@@ -11,12 +11,18 @@ shift / rotation after each gravity phase.
     python benches/lift_replay.py DATA [--grasps 8] [--variants JSON]
 
 ``--variants`` is a JSON list of dicts, one run each: ``mass`` (kg), ``squeeze`` (rad),
-``max_torque`` (N m) as :class:`LiftTest` takes them; ``mu`` (friction of the hand and the
-free object); ``body_margin`` (PyBullet collision margin of the free object, m);
-``open_to_raw`` (open each finger until PyBullet's padded distance to the object is at least
-``raw_gap`` m, default 0, before the squeeze); ``max_velocity`` (rad/s cap of the finger
-motors); ``link_mass`` (kg, every hand link). Default: ``[{}]``, the evaluator's own
-settings. Results are printed as JSON lines.
+``max_torque`` (N m), ``seconds``, ``dt`` as :class:`LiftTest` takes them, and the options
+of :class:`ReplayLift` (``shrink``, ``joint_damping``, ``start_gap``, ``max_velocity``,
+``settle``, ``position_gain``, ``grip_torque``, ``solver_iterations``); ``mu`` (friction of
+the hand and the free object); ``body_margin`` (PyBullet collision margin of the free
+object, m); ``link_mass`` (kg, every hand link); ``link_inertia`` (kg m², every hand link's
+principal moments); ``spinning_friction``, ``rolling_friction`` (PyBullet's, hand and
+object); ``open_finger`` (index of a finger whose closing joints are opened to their lower
+limits before the test: a negative control).
+``"evaluator": true`` runs :class:`graspgmm.evaluation.LiftTest` itself (with
+:data:`EVALUATOR_KEYS`, no diagnostics). Default: ``[{}]``, the evaluator's settings before
+the lift-test fix of 12 Dec (PyBullet's margins, the URDF's damping, 0.1 rad squeeze).
+Each variant runs in a fresh scene. Results are printed as JSON lines.
 """
 
 from __future__ import annotations
@@ -32,119 +38,344 @@ from scipy.spatial.transform import Rotation
 from graspgmm import evaluation as ev
 from graspgmm.dataset import GraspDataset
 
+#: Variant keys passed to :class:`graspgmm.evaluation.LiftTest` with ``"evaluator": true``.
+EVALUATOR_KEYS = (
+    "mass",
+    "squeeze",
+    "max_torque",
+    "max_velocity",
+    "settle",
+    "link_inertia",
+    "spinning_friction",
+    "rolling_friction",
+    "seconds",
+    "dt",
+)
 
-def open_to_raw(lt: ev.LiftTest, q: np.ndarray, gap: float) -> np.ndarray:
-    """``q`` with each finger's closing joints opened (2 mrad steps) until PyBullet's raw,
-    margin-padded distance from the finger's links to the free object is at least ``gap``."""
-    pb, sc, cid, hand = lt.pb, lt.ex.scene, lt.cid, lt.ex.hand
-    pb.setCollisionFilterGroupMask(lt.body, -1, 1, 1, physicsClientId=cid)
-    pb.resetBasePositionAndOrientation(lt.body, lt.com.tolist(), [0, 0, 0, 1], physicsClientId=cid)
-    q = q.copy()
-    names = list(hand.joint_names)
-    for f in hand.fingers:
-        idx = [names.index(n) for st in f.stages for n in st.rates]
-        links = [sc._link_index[n] for n in f.links]
-        for _ in range(200):
-            sc.set_joints(q)
-            pts = [
+#: Variant keys passed to :class:`graspgmm.evaluation.LiftTest` as they are.
+LIFT_KEYS = (
+    "mass",
+    "squeeze",
+    "max_torque",
+    "start_gap",
+    "max_velocity",
+    "settle",
+    "solver_iterations",
+    "dt",
+    "seconds",
+    "shrink",
+    "joint_damping",
+    "position_gain",
+    "grip_torque",
+)
+
+
+def _eroded(hull, d: float):
+    """The convex ``hull`` offset inwards by ``d`` (m): its face planes moved in by ``d``
+    and intersected; the hull itself when it is too thin for that."""
+    import trimesh
+    from scipy.spatial import HalfspaceIntersection
+
+    if d <= 0:
+        return hull
+    n = np.asarray(hull.face_normals, dtype=float)
+    b = -np.einsum("ij,ij->i", n, hull.triangles[:, 0]) + d
+    c = np.asarray(hull.vertices, dtype=float).mean(axis=0)
+    if not np.all(n @ c + b < -1e-6):
+        return hull
+    try:
+        hs = HalfspaceIntersection(np.c_[n, b], c)
+    except Exception:  # qhull: degenerate input
+        return hull
+    return trimesh.convex.convex_hull(hs.intersections)
+
+
+class ReplayLift(ev.LiftTest):
+    """:class:`graspgmm.evaluation.LiftTest` with the experimental options of this bench.
+
+    With every option at its default this is the evaluator's protocol (PyBullet's collision
+    margins, the URDF's joint damping, 0.5 s squeeze, position targets ``squeeze`` rad past
+    contact at ``max_torque``). Options: ``shrink`` (``"auto"``: the free body's margin set
+    to 0 and its hulls eroded by the hand links' largest margin, so that padded contact is
+    true contact; a float: eroded by that, m); ``joint_damping`` (N m s/rad for every hand
+    joint); ``start_gap`` (open each finger in 1 mrad steps until PyBullet's padded distance
+    to the free body is at least this, m); ``max_velocity`` (rad/s cap of the finger
+    motors); ``settle`` (s, gravity-free squeeze); ``position_gain`` (PyBullet's
+    ``positionGain``); ``grip_torque`` (N m: closing joints torque-controlled at this
+    constant torque instead of position-controlled); ``solver_iterations``.
+    """
+
+    def __init__(
+        self,
+        executor: ev.Executor,
+        *,
+        mass: float = ev.DEFAULT_LIFT_MASS,
+        squeeze: float = 0.1,  # the evaluator's before 12 Dec
+        max_shift: float = 0.02,
+        max_angle_deg: float = 10.0,
+        seconds: float = 1.0,
+        dt: float = 1e-3,
+        max_torque: float = 1.0,
+        start_gap: float | None = None,
+        max_velocity: float | None = None,
+        settle: float = 0.5,
+        solver_iterations: int = 100,
+        shrink: float | str | None = None,
+        joint_damping: float | None = None,
+        position_gain: float | None = None,
+        grip_torque: float | None = None,
+    ) -> None:
+        import tempfile
+
+        import pybullet as pb
+        import trimesh
+
+        from graspgmm.objects import convex_decomposition
+
+        self.pb, self.ex = pb, executor
+        self.mass, self.squeeze = float(mass), float(squeeze)
+        self.max_shift, self.max_angle = float(max_shift), float(max_angle_deg)
+        self.steps, self.dt = round(seconds / dt), float(dt)
+        self.settle_steps = round(settle / dt)
+        self.start_gap = None if start_gap is None else float(start_gap)
+        self.max_velocity = None if max_velocity is None else float(max_velocity)
+        self.position_gain = None if position_gain is None else float(position_gain)
+        self.grip_torque = None if grip_torque is None else float(grip_torque)
+        sc, obj, cid = executor.scene, executor.obj, executor.scene._cid
+        self.cid = cid
+        mesh = obj.mesh
+        convex = mesh.volume >= 0.99 * mesh.convex_hull.volume
+        hulls = [mesh.convex_hull] if convex else convex_decomposition(obj)
+        margins = executor.scene.margins()
+        link_margin = max(v for k, v in margins.items() if k not in ("object", "hull"))
+        self.shrink = None if shrink is None else link_margin if shrink == "auto" else float(shrink)
+        if self.shrink is not None:
+            hulls = [_eroded(h, self.shrink) for h in hulls]
+        com = np.asarray(obj.center_of_mass, dtype=float)
+        # PyBullet's compound shapes take mesh files, not vertex lists; it reads them at once.
+        with tempfile.TemporaryDirectory(prefix="graspgmm-lift-") as tmp:
+            files = []
+            for k, h in enumerate(hulls):
+                f = Path(tmp) / f"hull{k}.obj"
+                trimesh.Trimesh(h.vertices, h.faces).export(f)
+                files.append(str(f))
+            col = pb.createCollisionShapeArray(
+                [pb.GEOM_MESH] * len(files),
+                fileNames=files,
+                meshScales=[[1, 1, 1]] * len(files),
+                collisionFramePositions=[(-com).tolist()] * len(files),
+                physicsClientId=cid,
+            )
+        self.com = com
+        self.body = pb.createMultiBody(
+            self.mass, col, -1, basePosition=com.tolist(), physicsClientId=cid
+        )
+        if self.shrink is not None:
+            # The free body is a base, so its collision margin can be removed (a multibody's
+            # links cannot); the hull is eroded by the hand links' padding instead.
+            pb.changeDynamics(self.body, -1, collisionMargin=0.0, physicsClientId=cid)
+        spec = executor.spec
+        spin = (2.0 / 3.0) * spec.mu * spec.patch_radius if spec.contact_model == "soft" else 0
+        pb.changeDynamics(
+            self.body, -1, lateralFriction=spec.mu, spinningFriction=spin, physicsClientId=cid
+        )
+        for li in [-1, *range(pb.getNumJoints(sc.hand_id, physicsClientId=cid))]:
+            pb.changeDynamics(
+                sc.hand_id, li, lateralFriction=spec.mu, spinningFriction=spin, physicsClientId=cid
+            )
+            if joint_damping is not None and li >= 0:
+                # PyBullet integrates joint damping explicitly: the iCub URDF's 1 N m s/rad on
+                # links of ~1e-6 kg m^2 is unstable at any usable time step (the joints swing
+                # between their torque bounds even with nothing to touch).
+                pb.changeDynamics(
+                    sc.hand_id, li, jointDamping=float(joint_damping), physicsClientId=cid
+                )
+        self._park()
+        hand = executor.hand
+        closing = {n for f in hand.fingers for st in f.stages for n in st.rates}
+        self.closing = np.array([n in closing for n in hand.joint_names])
+        names = list(hand.joint_names)
+        self._fingers = [
+            (
+                np.array(sorted({names.index(n) for st in f.stages for n in st.rates})),
+                [sc._link_index[n] for n in f.links],
+            )
+            for f in hand.fingers
+        ]
+        self.effort = np.array(
+            [pb.getJointInfo(sc.hand_id, j, physicsClientId=cid)[10] for j in sc._jidx]
+        )
+        self.effort[self.effort <= 0] = max_torque
+        self.effort = np.minimum(self.effort, max_torque)
+        # Mesh-on-mesh grasps drift at PyBullet's default 240 Hz; 1 kHz with more solver
+        # iterations holds most training grasps (see docs/evaluation.md).
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=self.dt, numSolverIterations=int(solver_iterations), physicsClientId=cid
+        )
+
+    def _park(self) -> None:
+        # Out of the way and out of every collision while the kinematic scene runs.
+        pb = self.pb
+        pb.setCollisionFilterGroupMask(self.body, -1, 0, 0, physicsClientId=self.cid)
+        pb.resetBasePositionAndOrientation(
+            self.body, [0, 0, 100.0], [0, 0, 0, 1], physicsClientId=self.cid
+        )
+        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
+
+    def _raw_distance(self, links: list[int]) -> float:
+        # PyBullet's own (margin-padded) distance from these links to the free body.
+        pb, sc = self.pb, self.ex.scene
+        return min(
+            (
                 c[8]
                 for li in links
                 for c in pb.getClosestPoints(
-                    sc.hand_id, lt.body, 0.01, linkIndexA=li, physicsClientId=cid
+                    sc.hand_id, self.body, 0.01, linkIndexA=li, physicsClientId=self.cid
                 )
-            ]
-            if min(pts, default=1.0) >= gap:
-                break
-            q[idx] = np.maximum(q[idx] - 0.002, hand.lower[idx])
-    lt._park()
-    sc.set_joints(q)
-    return q
-
-
-def lift_detail(lt: ev.LiftTest, q: np.ndarray, max_velocity: float | None = None) -> dict:
-    """:meth:`LiftTest.run` with diagnostics (the same protocol and pass rule)."""
-    pb, cid, sc, hand = lt.pb, lt.cid, lt.ex.scene, lt.ex.hand
-    target = np.where(lt.closing, np.minimum(q + lt.squeeze, hand.upper), q)
-    pb.setCollisionFilterGroupMask(sc.object_id, -1, 0, 0, physicsClientId=cid)
-    pb.setCollisionFilterGroupMask(lt.body, -1, 1, 1, physicsClientId=cid)
-    sc.set_joints(q)
-    pb.resetBasePositionAndOrientation(lt.body, lt.com.tolist(), [0, 0, 0, 1], physicsClientId=cid)
-    pb.resetBaseVelocity(lt.body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
-    for j, tq, fe in zip(sc._jidx, target, lt.effort, strict=True):
-        extra = {} if max_velocity is None else {"maxVelocity": float(max_velocity)}
-        pb.setJointMotorControl2(
-            sc.hand_id,
-            j,
-            pb.POSITION_CONTROL,
-            targetPosition=float(tq),
-            force=float(fe),
-            physicsClientId=cid,
-            **extra,
+            ),
+            default=0.01,
         )
-    out: dict = {}
-    try:
-        pb.performCollisionDetection(physicsClientId=cid)
-        cps = pb.getContactPoints(sc.hand_id, lt.body, physicsClientId=cid)
-        out["contacts_start"] = len(cps)
-        out["raw_distance_start_mm"] = round(1e3 * min([c[8] for c in cps], default=np.nan), 2)
-        pb.setGravity(0, 0, 0, physicsClientId=cid)
-        for _ in range(lt.steps // 2):
-            pb.stepSimulation(physicsClientId=cid)
-        pos0, orn0 = pb.getBasePositionAndOrientation(lt.body, physicsClientId=cid)
-        out["squeeze_drift_mm"] = round(1e3 * float(np.linalg.norm(np.subtract(pos0, lt.com))), 1)
-        out["squeeze_turn_deg"] = round(float(np.degrees(Rotation.from_quat(orn0).magnitude())), 1)
-        cps = pb.getContactPoints(sc.hand_id, lt.body, physicsClientId=cid)
-        out["settled_contacts"] = sorted({sc._link_name.get(c[3], str(c[3])) for c in cps})
-        out["settled_normal_force_n"] = round(sum(c[9] for c in cps), 2)
-        r0 = Rotation.from_quat(orn0)
-        phases = []
-        held = True
-        for axis in range(6):
-            g = np.zeros(3)
-            g[axis // 2] = 9.81 * (1 if axis % 2 == 0 else -1)
-            pb.setGravity(*g.tolist(), physicsClientId=cid)
-            for _ in range(lt.steps):
-                pb.stepSimulation(physicsClientId=cid)
-            pos, orn = pb.getBasePositionAndOrientation(lt.body, physicsClientId=cid)
-            shift = float(np.linalg.norm(np.subtract(pos, pos0)))
-            angle = float(np.degrees((Rotation.from_quat(orn) * r0.inv()).magnitude()))
-            phases.append([round(1e3 * shift, 1), round(angle, 1)])
-            if not (shift < lt.max_shift and angle < lt.max_angle):
-                held = False
-                break
-        out["phases_mm_deg"] = phases
-        out["held"] = held
-    finally:
-        pb.setGravity(0, 0, 0, physicsClientId=cid)
-        pb.setJointMotorControlArray(
-            sc.hand_id,
-            sc._jidx,
-            pb.VELOCITY_CONTROL,
-            targetVelocities=[0.0] * len(sc._jidx),
-            forces=[0.0] * len(sc._jidx),
-            physicsClientId=cid,
-        )
-        pb.setCollisionFilterGroupMask(sc.object_id, -1, 1, 1, physicsClientId=cid)
-        lt._park()
+
+    def _open_to_gap(self, q: np.ndarray) -> np.ndarray:
+        """``q`` with each finger's closing joints opened in 1 mrad steps until PyBullet's
+        padded distance from the finger's links to the free body is at least ``start_gap``."""
+        sc, lower = self.ex.scene, self.ex.hand.lower
+        q = q.copy()
+        for idx, links in self._fingers:
+            for _ in range(500):
+                sc.set_joints(q)
+                if self._raw_distance(links) >= self.start_gap:
+                    break
+                q[idx] = np.maximum(q[idx] - 1e-3, lower[idx])
         sc.set_joints(q)
-    return out
+        return q
+
+    def run(self, q: np.ndarray, detail: dict | None = None) -> bool:
+        """Lift test of the hand as placed now, with closed joints ``q`` (n_all,).
+
+        ``detail``, when given, is filled with diagnostics (see ``benches/lift_replay.py``).
+        """
+        pb, cid, sc = self.pb, self.cid, self.ex.scene
+        hand = self.ex.hand
+        pb.setCollisionFilterGroupMask(sc.object_id, -1, 0, 0, physicsClientId=cid)
+        pb.setCollisionFilterGroupMask(self.body, -1, 1, 1, physicsClientId=cid)
+        sc.set_joints(q)
+        pb.resetBasePositionAndOrientation(
+            self.body, self.com.tolist(), [0, 0, 0, 1], physicsClientId=cid
+        )
+        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+        ok = True
+        try:
+            q1 = q if self.start_gap is None else self._open_to_gap(q)
+            target = np.where(self.closing, np.minimum(q1 + self.squeeze, hand.upper), q1)
+            extra = {} if self.max_velocity is None else {"maxVelocity": self.max_velocity}
+            if self.position_gain is not None:
+                extra["positionGain"] = self.position_gain
+            for j, tq, fe in zip(sc._jidx, target, self.effort, strict=True):
+                pb.setJointMotorControl2(
+                    sc.hand_id,
+                    j,
+                    pb.POSITION_CONTROL,
+                    targetPosition=float(tq),
+                    force=float(fe),
+                    physicsClientId=cid,
+                    **extra,
+                )
+            cj = [j for j, c in zip(sc._jidx, self.closing, strict=True) if c]
+            if self.grip_torque is not None:
+                pb.setJointMotorControlArray(
+                    sc.hand_id,
+                    cj,
+                    pb.VELOCITY_CONTROL,
+                    targetVelocities=[0.0] * len(cj),
+                    forces=[0.0] * len(cj),
+                    physicsClientId=cid,
+                )
+
+            def step() -> None:
+                if self.grip_torque is not None:
+                    pb.setJointMotorControlArray(
+                        sc.hand_id,
+                        cj,
+                        pb.TORQUE_CONTROL,
+                        forces=[self.grip_torque] * len(cj),
+                        physicsClientId=cid,
+                    )
+                pb.stepSimulation(physicsClientId=cid)
+
+            if detail is not None:
+                pb.performCollisionDetection(physicsClientId=cid)
+                cps = pb.getContactPoints(sc.hand_id, self.body, physicsClientId=cid)
+                detail["opened_rad"] = round(float(np.max(q - q1)), 4)
+                detail["contacts_start"] = len(cps)
+                detail["raw_distance_start_mm"] = round(
+                    1e3 * min([c[8] for c in cps], default=np.nan), 2
+                )
+            # Squeeze without gravity first: the object settles into the closed hand; the
+            # motion under gravity is measured from that settled pose.
+            pb.setGravity(0, 0, 0, physicsClientId=cid)
+            for _ in range(self.settle_steps):
+                step()
+            pos0, orn0 = pb.getBasePositionAndOrientation(self.body, physicsClientId=cid)
+            r0 = Rotation.from_quat(orn0)
+            if detail is not None:
+                cps = pb.getContactPoints(sc.hand_id, self.body, physicsClientId=cid)
+                detail["squeeze_drift_mm"] = round(
+                    1e3 * float(np.linalg.norm(np.subtract(pos0, self.com))), 1
+                )
+                detail["squeeze_turn_deg"] = round(float(np.degrees(r0.magnitude())), 1)
+                detail["settled_contacts"] = sorted(
+                    {sc._link_name.get(c[3], str(c[3])) for c in cps}
+                )
+                detail["settled_normal_force_n"] = round(sum(c[9] for c in cps), 2)
+                detail["phases_mm_deg"] = []
+            for axis in range(6):
+                g = np.zeros(3)
+                g[axis // 2] = 9.81 * (1 if axis % 2 == 0 else -1)
+                pb.setGravity(*g.tolist(), physicsClientId=cid)
+                for _ in range(self.steps):
+                    step()
+                pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=cid)
+                shift = np.linalg.norm(np.subtract(pos, pos0))
+                angle = np.degrees((Rotation.from_quat(orn) * r0.inv()).magnitude())
+                if detail is not None:
+                    detail["phases_mm_deg"].append(
+                        [round(1e3 * float(shift), 1), round(float(angle), 1)]
+                    )
+                if not (shift < self.max_shift and angle < self.max_angle):
+                    ok = False
+                    break
+        finally:
+            pb.setGravity(0, 0, 0, physicsClientId=cid)
+            pb.setJointMotorControlArray(
+                sc.hand_id,
+                sc._jidx,
+                pb.VELOCITY_CONTROL,
+                targetVelocities=[0.0] * len(sc._jidx),
+                forces=[0.0] * len(sc._jidx),
+                physicsClientId=cid,
+            )
+            pb.setCollisionFilterGroupMask(sc.object_id, -1, 1, 1, physicsClientId=cid)
+            self._park()
+            sc.set_joints(q)  # the stepped joints: back to the kinematic state
+        if detail is not None:
+            detail["held"] = ok
+        return ok
 
 
 def replay(data: Path, grasps: int, variants: list[dict]) -> list[dict]:
     """One summary per variant (the per-grasp lines are printed as they come)."""
     ds = GraspDataset.load(data)
     spec = ev.ExecutorSpec.from_metadata(ds.metadata, ev.DEFAULT_MAX_PENETRATION)
-    ex = ev.Executor(spec)
     idx = np.linspace(0, len(ds) - 1, grasps).astype(int)
-    pb = None
     summaries = []
     for var in variants:
-        lt = ev.LiftTest(
-            ex,
-            mass=var.get("mass", ev.DEFAULT_LIFT_MASS),
-            squeeze=var.get("squeeze", ev.DEFAULT_LIFT_SQUEEZE),
-            max_torque=var.get("max_torque", 1.0),
-        )
+        ex = ev.Executor(spec)  # fresh: the variants change the hand's dynamics
+        if var.get("evaluator"):  # graspgmm.evaluation.LiftTest itself (no diagnostics)
+            keys = EVALUATOR_KEYS
+            lt = ev.LiftTest(ex, **{k: var[k] for k in keys if k in var})
+        else:
+            lt = ReplayLift(ex, **{k: var[k] for k in LIFT_KEYS if k in var})
         pb, cid = lt.pb, lt.cid
         if "mu" in var:
             for li in [-1, *range(pb.getNumJoints(ex.scene.hand_id, physicsClientId=cid))]:
@@ -155,6 +386,22 @@ def replay(data: Path, grasps: int, variants: list[dict]) -> list[dict]:
         if "link_mass" in var:  # every hand link (not the fixed base)
             for li in range(pb.getNumJoints(ex.scene.hand_id, physicsClientId=cid)):
                 pb.changeDynamics(ex.scene.hand_id, li, mass=var["link_mass"], physicsClientId=cid)
+        for key, arg in (
+            ("spinning_friction", "spinningFriction"),
+            ("rolling_friction", "rollingFriction"),
+        ):
+            if key in var:  # hand links and the free object
+                for li in [-1, *range(pb.getNumJoints(ex.scene.hand_id, physicsClientId=cid))]:
+                    pb.changeDynamics(ex.scene.hand_id, li, **{arg: var[key]}, physicsClientId=cid)
+                pb.changeDynamics(lt.body, -1, **{arg: var[key]}, physicsClientId=cid)
+        if "link_inertia" in var:  # every hand link: principal inertia (kg m^2), like armature
+            for li in range(pb.getNumJoints(ex.scene.hand_id, physicsClientId=cid)):
+                pb.changeDynamics(
+                    ex.scene.hand_id,
+                    li,
+                    localInertiaDiagonal=[var["link_inertia"]] * 3,
+                    physicsClientId=cid,
+                )
         if "body_margin" in var:
             pb.changeDynamics(lt.body, -1, collisionMargin=var["body_margin"], physicsClientId=cid)
         held = tried = 0
@@ -166,9 +413,18 @@ def replay(data: Path, grasps: int, variants: list[dict]) -> list[dict]:
                 "clearance_mm": round(1e3 * res["clearance"], 2),
             }
             if res["feasible"] and res["collision_free"] and res["force_closure"]:
-                if var.get("open_to_raw"):
-                    q = open_to_raw(lt, q, float(var.get("raw_gap", 0.0)))
-                line.update(lift_detail(lt, q, var.get("max_velocity")))
+                if "open_finger" in var:  # negative control: one finger opened fully
+                    f = ex.hand.fingers[int(var["open_finger"])]
+                    for n in {n for st in f.stages for n in st.rates}:
+                        k = ex.hand.joint_index(n)
+                        q[k] = ex.hand.lower[k]
+                    ex.scene.set_joints(q)
+                detail: dict = {}
+                if var.get("evaluator"):
+                    detail["held"] = bool(lt.run(q))
+                else:
+                    lt.run(q, detail)
+                line.update(detail)
                 tried += 1
                 held += bool(line["held"])
             else:
@@ -176,9 +432,7 @@ def replay(data: Path, grasps: int, variants: list[dict]) -> list[dict]:
             print(json.dumps(line), flush=True)
         summaries.append({"variant": var, "held": held, "lift_tested": tried})
         print(json.dumps(summaries[-1]), flush=True)
-        pb.removeBody(lt.body, physicsClientId=cid)
-        ex._lift = None
-    ex.scene.close()
+        ex.scene.close()
     return summaries
 
 

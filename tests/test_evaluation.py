@@ -17,6 +17,7 @@ from graspgmm.evaluation import (
     EvaluationError,
     Executor,
     ExecutorSpec,
+    LiftTest,
     NearestGraspBaseline,
     SurfaceDistance,
     evaluate,
@@ -288,6 +289,13 @@ def test_lift_holds_training_grasps_and_leaves_the_scene_intact(trained, executo
         np.testing.assert_allclose(again["epsilon"], ds.epsilon[i], rtol=1e-6)
         np.testing.assert_allclose(q2, q, atol=1e-9)
     assert max(held) == 1.0
+    # Negative control: the same held grasp with an object of 10 kg (98 N, beyond what
+    # fingers bounded at 1 N m can grip with mu = 1) falls out.
+    i = held.index(1.0)
+    heavy = LiftTest(executor, mass=10.0)
+    _, q = executor.execute(ds.hand_pose[i], ds.joints[i])
+    assert not heavy.run(q)
+    assert executor.lift.run(q)  # and the 0.3 kg object in the same scene is still held
     # No grasp at all (open hand 30 cm away): the object falls out.
     far = ds.hand_pose[0].copy()
     far[:3] += 0.3

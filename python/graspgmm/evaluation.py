@@ -122,7 +122,7 @@ EXEC_FIELDS = (
     "lift",
 )
 DEFAULT_LIFT_MASS = 0.3
-DEFAULT_LIFT_SQUEEZE = 0.1
+DEFAULT_LIFT_SQUEEZE = 0.05
 
 
 class EvaluationError(ValueError):
@@ -528,21 +528,54 @@ class Executor:
         return np.array(rows, dtype=float).reshape(len(poses), -1)
 
 
+def _eroded(hull, d: float):
+    """The convex ``hull`` offset inwards by ``d`` (m): its face planes moved in by ``d``
+    and intersected; the hull itself when it is too thin for that."""
+    import trimesh
+    from scipy.spatial import HalfspaceIntersection
+
+    if d <= 0:
+        return hull
+    n = np.asarray(hull.face_normals, dtype=float)
+    b = -np.einsum("ij,ij->i", n, hull.triangles[:, 0]) + d
+    c = np.asarray(hull.vertices, dtype=float).mean(axis=0)
+    if not np.all(n @ c + b < -1e-6):
+        return hull
+    try:
+        hs = HalfspaceIntersection(np.c_[n, b], c)
+    except Exception:  # qhull: degenerate input
+        return hull
+    return trimesh.convex.convex_hull(hs.intersections)
+
+
 class LiftTest:
     """A physical lift test in the scene's PyBullet client (not in the paper).
 
     The object becomes a free rigid body of mass ``mass`` (its convex hull when the mesh is
-    convex to 1%, else its CoACD decomposition, as one compound shape), friction ``mu``
-    (torsional friction of a soft pad, ``2/3 mu a``, with a soft-finger model). The hand's
-    base stays fixed; every finger joint is position-controlled towards ``squeeze`` rad past
-    its closed angle (spread joints: held) with at most ``max_torque`` (N m, and the URDF's
-    effort limit), so finger torques are bounded. PyBullet steps at ``dt`` (1 kHz). The
-    squeeze settles for 0.5 s without gravity; then gravity (9.81 m/s²) acts along +x, -x,
-    +y, -y, +z, -z in turn, 1 s each, without release. The grasp holds when after every phase
-    the object is less than ``max_shift`` (m) and ``max_angle_deg`` from its settled pose.
+    convex to 1%, else its CoACD decomposition, as one compound shape), friction ``mu`` (the
+    dataset's), torsional friction ``spinning_friction`` (N m per N: a fingertip pad's;
+    at least ``2/3 mu a`` with a soft-finger model) and rolling friction
+    ``rolling_friction`` (m). PyBullet pads the hand's mesh links by a 1 mm collision
+    margin that cannot be removed from a multibody's links, so the free body has no margin
+    and its hulls are eroded by the hand links' largest margin: it starts touching, not
+    1-2 mm inside the fingers (which kicked it out). The hand's base stays fixed; every
+    finger joint is position-controlled towards ``squeeze`` rad past its closed angle at
+    most ``max_velocity`` rad/s (spread joints: held) with at most ``max_torque`` (N m, and
+    the URDF's effort limit), so finger torques are bounded. Every hand link gets principal
+    moments of inertia of at least ``link_inertia`` (kg m², a geared finger's reflected
+    motor inertia) and no joint damping: with the iCub URDF's 1e-6 kg m² links, the
+    iterative contact solver did not converge (blocked motors applied a tenth of their
+    bound) and PyBullet's explicit joint damping (1 N m s/rad) swung joints between their
+    torque bounds. PyBullet steps at ``dt`` (1 kHz, 100 solver iterations). The squeeze
+    settles for ``settle`` s without gravity; then gravity (9.81 m/s²) acts along +x, -x,
+    +y, -y, +z, -z in turn, ``seconds`` each, without release. The grasp holds when after
+    every phase the object is less than ``max_shift`` (m) and ``max_angle_deg`` from its
+    settled pose. The parameters and the replay measurements behind them:
+    docs/evaluation.md (lift test).
 
     The static object of :class:`Scene` takes part in no collision during the test (its
-    collision mask is restored afterwards), so the other queries are unaffected.
+    collision mask is restored afterwards), so the other queries are unaffected; the hand's
+    dynamics parameters changed here play no part in the kinematic scene.
     """
 
     def __init__(
@@ -556,6 +589,11 @@ class LiftTest:
         seconds: float = 1.0,
         dt: float = 1e-3,
         max_torque: float = 1.0,
+        max_velocity: float = 0.2,
+        settle: float = 0.5,
+        link_inertia: float = 1e-3,
+        spinning_friction: float = 0.01,
+        rolling_friction: float = 0.001,
     ) -> None:
         import tempfile
 
@@ -568,11 +606,15 @@ class LiftTest:
         self.mass, self.squeeze = float(mass), float(squeeze)
         self.max_shift, self.max_angle = float(max_shift), float(max_angle_deg)
         self.steps, self.dt = round(seconds / dt), float(dt)
+        self.settle_steps, self.max_velocity = round(settle / dt), float(max_velocity)
         sc, obj, cid = executor.scene, executor.obj, executor.scene._cid
         self.cid = cid
         mesh = obj.mesh
         convex = mesh.volume >= 0.99 * mesh.convex_hull.volume
         hulls = [mesh.convex_hull] if convex else convex_decomposition(obj)
+        margins = sc.margins()
+        self.erode = max(v for k, v in margins.items() if k not in ("object", "hull"))
+        hulls = [_eroded(h, self.erode) for h in hulls]
         com = np.asarray(obj.center_of_mass, dtype=float)
         # PyBullet's compound shapes take mesh files, not vertex lists; it reads them at once.
         with tempfile.TemporaryDirectory(prefix="graspgmm-lift-") as tmp:
@@ -592,15 +634,29 @@ class LiftTest:
         self.body = pb.createMultiBody(
             self.mass, col, -1, basePosition=com.tolist(), physicsClientId=cid
         )
+        # A base's margin can be removed (a multibody link's cannot); the hulls are eroded.
+        pb.changeDynamics(self.body, -1, collisionMargin=0.0, physicsClientId=cid)
         spec = executor.spec
-        spin = (2.0 / 3.0) * spec.mu * spec.patch_radius if spec.contact_model == "soft" else 0
-        pb.changeDynamics(
-            self.body, -1, lateralFriction=spec.mu, spinningFriction=spin, physicsClientId=cid
-        )
+        spin = float(spinning_friction)
+        if spec.contact_model == "soft":
+            spin = max(spin, (2.0 / 3.0) * spec.mu * spec.patch_radius)
+        fric = {
+            "lateralFriction": spec.mu,
+            "spinningFriction": spin,
+            "rollingFriction": float(rolling_friction),
+        }
+        pb.changeDynamics(self.body, -1, **fric, physicsClientId=cid)
         for li in [-1, *range(pb.getNumJoints(sc.hand_id, physicsClientId=cid))]:
-            pb.changeDynamics(
-                sc.hand_id, li, lateralFriction=spec.mu, spinningFriction=spin, physicsClientId=cid
-            )
+            pb.changeDynamics(sc.hand_id, li, **fric, physicsClientId=cid)
+            if li >= 0:
+                inertia = pb.getDynamicsInfo(sc.hand_id, li, physicsClientId=cid)[2]
+                pb.changeDynamics(
+                    sc.hand_id,
+                    li,
+                    jointDamping=0.0,
+                    localInertiaDiagonal=np.maximum(inertia, link_inertia).tolist(),
+                    physicsClientId=cid,
+                )
         self._park()
         hand = executor.hand
         closing = {n for f in hand.fingers for st in f.stages for n in st.rates}
@@ -637,20 +693,22 @@ class LiftTest:
             self.body, self.com.tolist(), [0, 0, 0, 1], physicsClientId=cid
         )
         pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
-        pb.setJointMotorControlArray(
-            sc.hand_id,
-            sc._jidx,
-            pb.POSITION_CONTROL,
-            targetPositions=target.tolist(),
-            forces=self.effort.tolist(),
-            physicsClientId=cid,
-        )
+        for j, tq, fe in zip(sc._jidx, target, self.effort, strict=True):
+            pb.setJointMotorControl2(
+                sc.hand_id,
+                j,
+                pb.POSITION_CONTROL,
+                targetPosition=float(tq),
+                force=float(fe),
+                maxVelocity=self.max_velocity,
+                physicsClientId=cid,
+            )
         ok = True
         try:
             # Squeeze without gravity first: the object settles into the closed hand; the
             # motion under gravity is measured from that settled pose.
             pb.setGravity(0, 0, 0, physicsClientId=cid)
-            for _ in range(self.steps // 2):
+            for _ in range(self.settle_steps):
                 pb.stepSimulation(physicsClientId=cid)
             pos0, orn0 = pb.getBasePositionAndOrientation(self.body, physicsClientId=cid)
             r0 = Rotation.from_quat(orn0)
