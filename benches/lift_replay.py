@@ -70,26 +70,6 @@ LIFT_KEYS = (
 )
 
 
-def _eroded(hull, d: float):
-    """The convex ``hull`` offset inwards by ``d`` (m): its face planes moved in by ``d``
-    and intersected; the hull itself when it is too thin for that."""
-    import trimesh
-    from scipy.spatial import HalfspaceIntersection
-
-    if d <= 0:
-        return hull
-    n = np.asarray(hull.face_normals, dtype=float)
-    b = -np.einsum("ij,ij->i", n, hull.triangles[:, 0]) + d
-    c = np.asarray(hull.vertices, dtype=float).mean(axis=0)
-    if not np.all(n @ c + b < -1e-6):
-        return hull
-    try:
-        hs = HalfspaceIntersection(np.c_[n, b], c)
-    except Exception:  # qhull: degenerate input
-        return hull
-    return trimesh.convex.convex_hull(hs.intersections)
-
-
 class ReplayLift(ev.LiftTest):
     """:class:`graspgmm.evaluation.LiftTest` with the experimental options of this bench.
 
@@ -125,12 +105,7 @@ class ReplayLift(ev.LiftTest):
         position_gain: float | None = None,
         grip_torque: float | None = None,
     ) -> None:
-        import tempfile
-
         import pybullet as pb
-        import trimesh
-
-        from graspgmm.objects import convex_decomposition
 
         self.pb, self.ex = pb, executor
         self.mass, self.squeeze = float(mass), float(squeeze)
@@ -141,39 +116,12 @@ class ReplayLift(ev.LiftTest):
         self.max_velocity = None if max_velocity is None else float(max_velocity)
         self.position_gain = None if position_gain is None else float(position_gain)
         self.grip_torque = None if grip_torque is None else float(grip_torque)
-        sc, obj, cid = executor.scene, executor.obj, executor.scene._cid
+        sc, cid = executor.scene, executor.scene._cid
         self.cid = cid
-        mesh = obj.mesh
-        convex = mesh.volume >= 0.99 * mesh.convex_hull.volume
-        hulls = [mesh.convex_hull] if convex else convex_decomposition(obj)
         margins = executor.scene.margins()
         link_margin = max(v for k, v in margins.items() if k not in ("object", "hull"))
         self.shrink = None if shrink is None else link_margin if shrink == "auto" else float(shrink)
-        if self.shrink is not None:
-            hulls = [_eroded(h, self.shrink) for h in hulls]
-        com = np.asarray(obj.center_of_mass, dtype=float)
-        # PyBullet's compound shapes take mesh files, not vertex lists; it reads them at once.
-        with tempfile.TemporaryDirectory(prefix="graspgmm-lift-") as tmp:
-            files = []
-            for k, h in enumerate(hulls):
-                f = Path(tmp) / f"hull{k}.obj"
-                trimesh.Trimesh(h.vertices, h.faces).export(f)
-                files.append(str(f))
-            col = pb.createCollisionShapeArray(
-                [pb.GEOM_MESH] * len(files),
-                fileNames=files,
-                meshScales=[[1, 1, 1]] * len(files),
-                collisionFramePositions=[(-com).tolist()] * len(files),
-                physicsClientId=cid,
-            )
-        self.com = com
-        self.body = pb.createMultiBody(
-            self.mass, col, -1, basePosition=com.tolist(), physicsClientId=cid
-        )
-        if self.shrink is not None:
-            # The free body is a base, so its collision margin can be removed (a multibody's
-            # links cannot); the hull is eroded by the hand links' padding instead.
-            pb.changeDynamics(self.body, -1, collisionMargin=0.0, physicsClientId=cid)
+        self.body, self.com = ev.free_object_body(executor, self.mass, self.shrink)
         spec = executor.spec
         spin = (2.0 / 3.0) * spec.mu * spec.patch_radius if spec.contact_model == "soft" else 0
         pb.changeDynamics(

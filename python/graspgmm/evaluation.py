@@ -548,6 +548,65 @@ def _eroded(hull, d: float):
     return trimesh.convex.convex_hull(hs.intersections)
 
 
+def free_object_body(
+    executor: Executor, mass: float, erode: float | None
+) -> tuple[int, np.ndarray]:
+    """The executor's object as a free body of ``mass`` (kg) in its PyBullet scene.
+
+    Its collision shape is the object's convex hull, or its convex decomposition when it is
+    concave (``graspgmm.objects.convex_decomposition``), about its centre of mass.
+
+    Parameters
+    ----------
+    executor : Executor
+    mass : float
+    erode : float or None
+        Shrink every hull inwards by this much (m) and remove the body's collision margin, so
+        that fingers padded by ``erode`` start at geometric contact rather than inside; None
+        keeps the hulls and PyBullet's default margin.
+
+    Returns
+    -------
+    body : int
+        The PyBullet body id.
+    com : ndarray, shape (3,)
+        The centre of mass (object frame), the body's base position.
+    """
+    import tempfile
+
+    import pybullet as pb
+    import trimesh
+
+    from graspgmm.objects import convex_decomposition
+
+    obj, cid = executor.obj, executor.scene._cid
+    mesh = obj.mesh
+    convex = mesh.volume >= 0.99 * mesh.convex_hull.volume
+    hulls = [mesh.convex_hull] if convex else convex_decomposition(obj)
+    if erode is not None:
+        hulls = [_eroded(h, erode) for h in hulls]
+    com = np.asarray(obj.center_of_mass, dtype=float)
+    # PyBullet's compound shapes take mesh files, not vertex lists; it reads them at once.
+    with tempfile.TemporaryDirectory(prefix="graspgmm-lift-") as tmp:
+        files = []
+        for k, h in enumerate(hulls):
+            f = Path(tmp) / f"hull{k}.obj"
+            trimesh.Trimesh(h.vertices, h.faces).export(f)
+            files.append(str(f))
+        col = pb.createCollisionShapeArray(
+            [pb.GEOM_MESH] * len(files),
+            fileNames=files,
+            meshScales=[[1, 1, 1]] * len(files),
+            collisionFramePositions=[(-com).tolist()] * len(files),
+            physicsClientId=cid,
+        )
+    body = pb.createMultiBody(mass, col, -1, basePosition=com.tolist(), physicsClientId=cid)
+    if erode is not None:
+        # A base's margin can be removed (a multibody link's cannot); the hulls are eroded.
+        pb.changeDynamics(body, -1, collisionMargin=0.0, physicsClientId=cid)
+    return body, com
+
+
 class LiftTest:
     """A physical lift test in the scene's PyBullet client (not in the paper).
 
@@ -595,47 +654,18 @@ class LiftTest:
         spinning_friction: float = 0.01,
         rolling_friction: float = 0.001,
     ) -> None:
-        import tempfile
-
         import pybullet as pb
-        import trimesh
-
-        from graspgmm.objects import convex_decomposition
 
         self.pb, self.ex = pb, executor
         self.mass, self.squeeze = float(mass), float(squeeze)
         self.max_shift, self.max_angle = float(max_shift), float(max_angle_deg)
         self.steps, self.dt = round(seconds / dt), float(dt)
         self.settle_steps, self.max_velocity = round(settle / dt), float(max_velocity)
-        sc, obj, cid = executor.scene, executor.obj, executor.scene._cid
+        sc, cid = executor.scene, executor.scene._cid
         self.cid = cid
-        mesh = obj.mesh
-        convex = mesh.volume >= 0.99 * mesh.convex_hull.volume
-        hulls = [mesh.convex_hull] if convex else convex_decomposition(obj)
         margins = sc.margins()
         self.erode = max(v for k, v in margins.items() if k not in ("object", "hull"))
-        hulls = [_eroded(h, self.erode) for h in hulls]
-        com = np.asarray(obj.center_of_mass, dtype=float)
-        # PyBullet's compound shapes take mesh files, not vertex lists; it reads them at once.
-        with tempfile.TemporaryDirectory(prefix="graspgmm-lift-") as tmp:
-            files = []
-            for k, h in enumerate(hulls):
-                f = Path(tmp) / f"hull{k}.obj"
-                trimesh.Trimesh(h.vertices, h.faces).export(f)
-                files.append(str(f))
-            col = pb.createCollisionShapeArray(
-                [pb.GEOM_MESH] * len(files),
-                fileNames=files,
-                meshScales=[[1, 1, 1]] * len(files),
-                collisionFramePositions=[(-com).tolist()] * len(files),
-                physicsClientId=cid,
-            )
-        self.com = com
-        self.body = pb.createMultiBody(
-            self.mass, col, -1, basePosition=com.tolist(), physicsClientId=cid
-        )
-        # A base's margin can be removed (a multibody link's cannot); the hulls are eroded.
-        pb.changeDynamics(self.body, -1, collisionMargin=0.0, physicsClientId=cid)
+        self.body, self.com = free_object_body(executor, self.mass, self.erode)
         spec = executor.spec
         spin = float(spinning_friction)
         if spec.contact_model == "soft":
