@@ -161,15 +161,6 @@ class ReplayLift(ev.LiftTest):
             fixedTimeStep=self.dt, numSolverIterations=int(solver_iterations), physicsClientId=cid
         )
 
-    def _park(self) -> None:
-        # Out of the way and out of every collision while the kinematic scene runs.
-        pb = self.pb
-        pb.setCollisionFilterGroupMask(self.body, -1, 0, 0, physicsClientId=self.cid)
-        pb.resetBasePositionAndOrientation(
-            self.body, [0, 0, 100.0], [0, 0, 0, 1], physicsClientId=self.cid
-        )
-        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
-
     def _raw_distance(self, links: list[int]) -> float:
         # PyBullet's own (margin-padded) distance from these links to the free body.
         pb, sc = self.pb, self.ex.scene
@@ -277,35 +268,10 @@ class ReplayLift(ev.LiftTest):
                 )
                 detail["settled_normal_force_n"] = round(sum(c[9] for c in cps), 2)
                 detail["phases_mm_deg"] = []
-            for axis in range(6):
-                g = np.zeros(3)
-                g[axis // 2] = 9.81 * (1 if axis % 2 == 0 else -1)
-                pb.setGravity(*g.tolist(), physicsClientId=cid)
-                for _ in range(self.steps):
-                    step()
-                pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=cid)
-                shift = np.linalg.norm(np.subtract(pos, pos0))
-                angle = np.degrees((Rotation.from_quat(orn) * r0.inv()).magnitude())
-                if detail is not None:
-                    detail["phases_mm_deg"].append(
-                        [round(1e3 * float(shift), 1), round(float(angle), 1)]
-                    )
-                if not (shift < self.max_shift and angle < self.max_angle):
-                    ok = False
-                    break
+            record = detail["phases_mm_deg"] if detail is not None else None
+            ok = self.gravity_phases(step, record)
         finally:
-            pb.setGravity(0, 0, 0, physicsClientId=cid)
-            pb.setJointMotorControlArray(
-                sc.hand_id,
-                sc._jidx,
-                pb.VELOCITY_CONTROL,
-                targetVelocities=[0.0] * len(sc._jidx),
-                forces=[0.0] * len(sc._jidx),
-                physicsClientId=cid,
-            )
-            pb.setCollisionFilterGroupMask(sc.object_id, -1, 1, 1, physicsClientId=cid)
-            self._park()
-            sc.set_joints(q)  # the stepped joints: back to the kinematic state
+            self.release(q)
         if detail is not None:
             detail["held"] = ok
         return ok

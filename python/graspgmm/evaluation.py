@@ -740,34 +740,52 @@ class LiftTest:
             pb.setGravity(0, 0, 0, physicsClientId=cid)
             for _ in range(self.settle_steps):
                 pb.stepSimulation(physicsClientId=cid)
-            pos0, orn0 = pb.getBasePositionAndOrientation(self.body, physicsClientId=cid)
-            r0 = Rotation.from_quat(orn0)
-            for axis in range(6):
-                g = np.zeros(3)
-                g[axis // 2] = 9.81 * (1 if axis % 2 == 0 else -1)
-                pb.setGravity(*g.tolist(), physicsClientId=cid)
-                for _ in range(self.steps):
-                    pb.stepSimulation(physicsClientId=cid)
-                pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=cid)
-                shift = np.linalg.norm(np.subtract(pos, pos0))
-                angle = np.degrees((Rotation.from_quat(orn) * r0.inv()).magnitude())
-                if not (shift < self.max_shift and angle < self.max_angle):
-                    ok = False
-                    break
+            ok = self.gravity_phases(lambda: pb.stepSimulation(physicsClientId=cid))
         finally:
-            pb.setGravity(0, 0, 0, physicsClientId=cid)
-            pb.setJointMotorControlArray(
-                sc.hand_id,
-                sc._jidx,
-                pb.VELOCITY_CONTROL,
-                targetVelocities=[0.0] * len(sc._jidx),
-                forces=[0.0] * len(sc._jidx),
-                physicsClientId=cid,
-            )
-            pb.setCollisionFilterGroupMask(sc.object_id, -1, 1, 1, physicsClientId=cid)
-            self._park()
-            sc.set_joints(q)  # the stepped joints: back to the kinematic state
+            self.release(q)
         return ok
+
+    def gravity_phases(self, step, record: list | None = None) -> bool:
+        """Gravity along ±x, ±y, ±z for ``seconds`` each, from the object's pose now; whether
+        it stayed within ``max_shift`` and ``max_angle_deg`` of that pose throughout.
+
+        ``step()`` advances the simulation one ``dt``; ``record`` (if given) gets each phase's
+        ``[shift mm, angle deg]``. Gravity is left on: :meth:`release` turns it off.
+        """
+        pb, cid = self.pb, self.cid
+        pos0, orn0 = pb.getBasePositionAndOrientation(self.body, physicsClientId=cid)
+        r0 = Rotation.from_quat(orn0)
+        for axis in range(6):
+            g = np.zeros(3)
+            g[axis // 2] = 9.81 * (1 if axis % 2 == 0 else -1)
+            pb.setGravity(*g.tolist(), physicsClientId=cid)
+            for _ in range(self.steps):
+                step()
+            pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=cid)
+            shift = np.linalg.norm(np.subtract(pos, pos0))
+            angle = np.degrees((Rotation.from_quat(orn) * r0.inv()).magnitude())
+            if record is not None:
+                record.append([round(1e3 * float(shift), 1), round(float(angle), 1)])
+            if not (shift < self.max_shift and angle < self.max_angle):
+                return False
+        return True
+
+    def release(self, q: np.ndarray) -> None:
+        """Back to the kinematic scene: no gravity, motors off, the scene's object collidable
+        again, the free object parked, the hand at joints ``q``."""
+        pb, cid, sc = self.pb, self.cid, self.ex.scene
+        pb.setGravity(0, 0, 0, physicsClientId=cid)
+        pb.setJointMotorControlArray(
+            sc.hand_id,
+            sc._jidx,
+            pb.VELOCITY_CONTROL,
+            targetVelocities=[0.0] * len(sc._jidx),
+            forces=[0.0] * len(sc._jidx),
+            physicsClientId=cid,
+        )
+        pb.setCollisionFilterGroupMask(sc.object_id, -1, 1, 1, physicsClientId=cid)
+        self._park()
+        sc.set_joints(q)  # the stepped joints: back to the kinematic state
 
 
 _EXECUTOR: Executor | None = None
