@@ -196,13 +196,7 @@ class ReplayLift(ev.LiftTest):
         """
         pb, cid, sc = self.pb, self.cid, self.ex.scene
         hand = self.ex.hand
-        pb.setCollisionFilterGroupMask(sc.object_id, -1, 0, 0, physicsClientId=cid)
-        pb.setCollisionFilterGroupMask(self.body, -1, 1, 1, physicsClientId=cid)
-        sc.set_joints(q)
-        pb.resetBasePositionAndOrientation(
-            self.body, self.com.tolist(), [0, 0, 0, 1], physicsClientId=cid
-        )
-        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+        self.present(q)
         ok = True
         try:
             q1 = q if self.start_gap is None else self._open_to_gap(q)

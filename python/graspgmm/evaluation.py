@@ -716,13 +716,7 @@ class LiftTest:
         pb, cid, sc = self.pb, self.cid, self.ex.scene
         hand = self.ex.hand
         target = np.where(self.closing, np.minimum(q + self.squeeze, hand.upper), q)
-        pb.setCollisionFilterGroupMask(sc.object_id, -1, 0, 0, physicsClientId=cid)
-        pb.setCollisionFilterGroupMask(self.body, -1, 1, 1, physicsClientId=cid)
-        sc.set_joints(q)
-        pb.resetBasePositionAndOrientation(
-            self.body, self.com.tolist(), [0, 0, 0, 1], physicsClientId=cid
-        )
-        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+        self.present(q)
         for j, tq, fe in zip(sc._jidx, target, self.effort, strict=True):
             pb.setJointMotorControl2(
                 sc.hand_id,
@@ -744,6 +738,18 @@ class LiftTest:
         finally:
             self.release(q)
         return ok
+
+    def present(self, q: np.ndarray) -> None:
+        """The free object where the scene's object is, at rest, and the only one the hand
+        (at joints ``q``) touches; :meth:`release` undoes it."""
+        pb, cid, sc = self.pb, self.cid, self.ex.scene
+        pb.setCollisionFilterGroupMask(sc.object_id, -1, 0, 0, physicsClientId=cid)
+        pb.setCollisionFilterGroupMask(self.body, -1, 1, 1, physicsClientId=cid)
+        sc.set_joints(q)
+        pb.resetBasePositionAndOrientation(
+            self.body, self.com.tolist(), [0, 0, 0, 1], physicsClientId=cid
+        )
+        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
 
     def gravity_phases(self, step, record: list | None = None) -> bool:
         """Gravity along ±x, ±y, ±z for ``seconds`` each, from the object's pose now; whether
