@@ -56,10 +56,7 @@ fn load() -> (String, GmmModel, Vec<[f64; 7]>) {
 
 /// The configurations timed, each with the σ the model was validated with (as `Planner::new`).
 fn configs(model: &GmmModel) -> Vec<(&'static str, PlannerConfig)> {
-    let base = PlannerConfig {
-        sigma: model.metadata().planner_sigma.unwrap_or(1.0),
-        ..PlannerConfig::default()
-    };
+    let base = PlannerConfig::for_model(model);
     vec![
         (
             "unchecked",
@@ -92,7 +89,7 @@ fn latency_distribution(name: &str, model: &GmmModel, poses: &[[f64; 7]]) {
         "{name}: {} queries, K = {}, sigma = {}",
         poses.len(),
         model.n_components(),
-        model.metadata().planner_sigma.unwrap_or(1.0)
+        PlannerConfig::for_model(model).sigma
     );
     println!("latency (µs; includes ~20 ns of Instant::now): every call, and each query's best call");
     for (label, config) in configs(model) {

@@ -99,6 +99,16 @@ impl Default for PlannerConfig {
 }
 
 impl PlannerConfig {
+    /// The default configuration with the σ `model` was validated with
+    /// ([`Metadata::planner_sigma`](crate::model::Metadata::planner_sigma)), else the paper's 1:
+    /// what [`Planner::new`] uses.
+    pub fn for_model(model: &GmmModel) -> Self {
+        Self {
+            sigma: model.metadata().planner_sigma.unwrap_or(1.0),
+            ..Self::default()
+        }
+    }
+
     fn validate(&self) -> Result<(), ModelError> {
         let bad = |field: &str, reason: String| {
             Err(ModelError::Dims {
@@ -383,10 +393,7 @@ impl Planner {
     /// validated with ([`Metadata::planner_sigma`](crate::model::Metadata::planner_sigma); 1,
     /// the paper's, when it has none).
     pub fn new(model: GmmModel) -> Result<Self, ModelError> {
-        let config = PlannerConfig {
-            sigma: model.metadata().planner_sigma.unwrap_or(1.0),
-            ..PlannerConfig::default()
-        };
+        let config = PlannerConfig::for_model(&model);
         Self::with_config(model, config)
     }
 

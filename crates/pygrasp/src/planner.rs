@@ -293,16 +293,12 @@ fn batch_poses(
     Ok((hands, objects, n, per_row_object))
 }
 
-/// The σ a planner of `model` uses when none is given: the one the model was validated with,
-/// else the paper's 1 (as `Planner::new`).
-fn default_sigma(model: &gmm_core::GmmModel) -> f64 {
-    model.metadata().planner_sigma.unwrap_or(1.0)
-}
-
-/// The constructor's keywords as the core's config (validated by `Planner::with_config`).
+/// The constructor's keywords as the core's config (validated by `Planner::with_config`);
+/// without `sigma`, the model's own ([`PlannerConfig::for_model`]).
 #[allow(clippy::too_many_arguments)]
 fn planner_config(
-    sigma: f64,
+    model: &gmm_core::GmmModel,
+    sigma: Option<f64>,
     check_geometry: bool,
     max_attempts: usize,
     max_penetration: f64,
@@ -310,8 +306,9 @@ fn planner_config(
     backoff_steps: usize,
     backoff_margin: f64,
 ) -> PlannerConfig {
+    let base = PlannerConfig::for_model(model);
     PlannerConfig {
-        sigma,
+        sigma: sigma.unwrap_or(base.sigma),
         check_geometry,
         max_attempts,
         max_penetration,
@@ -363,7 +360,8 @@ impl PyPlanner {
         backoff_margin: f64,
     ) -> PyResult<Self> {
         let config = planner_config(
-            sigma.unwrap_or_else(|| default_sigma(&model.inner)),
+            &model.inner,
+            sigma,
             check_geometry,
             max_attempts,
             max_penetration,
@@ -391,7 +389,8 @@ impl PyPlanner {
     ) -> PyResult<Self> {
         let model = gmm_core::GmmModel::load(path).map_err(model_error)?;
         let config = planner_config(
-            sigma.unwrap_or_else(|| default_sigma(&model)),
+            &model,
+            sigma,
             check_geometry,
             max_attempts,
             max_penetration,
