@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 import graspgmm
-from graspgmm.cli import SUCCESS_K_STEP, SUCCESS_QUERIES, build_parser, main
+from graspgmm.cli import LANDING_QUERIES, SUCCESS_K_STEP, SUCCESS_QUERIES, build_parser, main
 from graspgmm.evaluation import (
+    DEFAULT_LANDING_QUERIES,
+    LANDING_SEED,
     SIGMA_GRID,
     SUCCESS_SEED,
     EvaluationError,
@@ -18,6 +20,8 @@ from graspgmm.evaluation import (
     component_mean_grasps,
     evaluate,
     planned_success,
+    prune_by_landing,
+    subset_model,
     success_scores,
     validate_components,
 )
@@ -34,7 +38,7 @@ PLAN_FIELDS = (
 ).split()
 PLAN_ARRAYS = (
     "query_pose query_distance plan_pose plan_joints projected mahalanobis plan_clearance "
-    "plan_attempts plan"
+    "plan_attempts plan_component plan"
 ).split()
 
 
@@ -128,6 +132,7 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     _, data, _ = trained
     out = tmp_path / "m.json"
     argv = ["fit", str(data), "--out", str(out), "--k-range", "2:14", "--success-queries", "8"]
+    argv += ["--landing-queries", "12"]
     assert main([*argv, "--no-progress"]) == 0
     model = graspgmm.GmmModel.load(out)
     md = model.metadata
@@ -140,7 +145,11 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     fitted = md["components_validated"]["fitted"]
     assert fitted == max(sorted(scores), key=lambda k: scores[k])
     kept = md["components_validated"]["succeeded"] or fitted  # none succeeded: all kept
-    assert model.n_components == kept <= fitted
+    landing = md["components_landing"]
+    assert landing["queries"] == 12 and landing["seed"] == LANDING_SEED
+    assert landing["rounds"][0]["components"] == kept
+    dropped = sum(len(r["dropped"]) for r in landing["rounds"])
+    assert model.n_components == kept - dropped <= fitted
     # sigma by success at that K, carried by the model and used by its planner by default.
     sigma = md["planner_sigma"]
     ss = md["sigma_success"]
@@ -157,7 +166,7 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     assert int(chosen[0]) == fitted and int(chosen[2]) == md["components_validated"]["succeeded"]
     # The rule's result is reproducible, and an explicit K still skips the sweep.
     again = tmp_path / "again.json"
-    argv2 = ["fit", str(data), "--out", str(again), "--k-range", "2:14", "--success-queries", "8"]
+    argv2 = [*argv[:2], "--out", str(again), *argv[4:]]
     assert main([*argv2, "--no-progress"]) == 0
     assert again.read_bytes() == out.read_bytes()
     assert main(["fit", str(data), "--out", str(again), "--components", "5", "--no-progress"]) == 0
@@ -222,3 +231,55 @@ def test_sigma_is_chosen_by_success_and_travels_with_the_model(trained) -> None:
     assert light["summary"]["sigma"] == sigma
     with pytest.raises(EvaluationError, match="sigmas"):
         choose_sigma(fit, data, 6, sigma=0.5)
+
+
+def test_components_whose_planned_grasps_fail_are_pruned(trained) -> None:
+    model_path, data, _ = trained
+    model = graspgmm.GmmModel.load(model_path)
+    light = planned_success(model=model, dataset=data, queries=30, seed=LANDING_SEED)
+    pq = light["per_query"]
+    comp, ok = pq["plan_component"], (pq["plan"][:, :3] > 0).all(axis=1)
+    landed = np.bincount(comp, minlength=6)
+    rate = np.bincount(comp, weights=ok, minlength=6) / np.maximum(landed, 1)
+    expect = (landed >= 2) & (rate < 1.0)
+    assert 0 < expect.sum() < 6  # both verdicts occur on this data
+    pruned, record = prune_by_landing(
+        model, data, queries=30, min_success=1.0, min_landings=2, rounds=1
+    )
+    assert record["rounds"] == [
+        {
+            "components": 6,
+            "success": light["summary"]["success_rate"],
+            "dropped": np.flatnonzero(expect).tolist(),
+        }
+    ]
+    assert pruned.n_components == 6 - expect.sum()
+    np.testing.assert_allclose(pruned.means, model.means[~expect])
+    np.testing.assert_allclose(pruned.priors, model.priors[~expect] / model.priors[~expect].sum())
+    assert pruned.metadata["components_landing"] == record
+    assert pruned.metadata["n_components"] == pruned.n_components
+    # Nothing is judged below the bar, or with no queries: the same mixture.
+    same, rec = prune_by_landing(model, data, queries=30, min_success=0.0, rounds=2)
+    assert len(rec["rounds"]) == 1 and rec["rounds"][0]["dropped"] == []
+    np.testing.assert_array_equal(same.means, model.means)
+    assert prune_by_landing(model, data, queries=0)[0].n_components == 6
+    # The CLI's default is the library's (the CLI does not import it to build --help).
+    assert LANDING_QUERIES == DEFAULT_LANDING_QUERIES
+
+
+def test_bad_inputs_to_the_landing_pruning(trained) -> None:
+    model_path, data, _ = trained
+    model = graspgmm.GmmModel.load(model_path)
+    for kw, msg in (
+        ({"queries": -1}, "queries"),
+        ({"rounds": 1.5}, "rounds"),
+        ({"min_success": 2.0}, "min_success"),
+        ({"min_landings": True}, "min_landings"),
+        ({"colour": 1}, "colour"),
+    ):
+        with pytest.raises(EvaluationError, match=msg):
+            prune_by_landing(model, data, **kw)
+    with pytest.raises(EvaluationError, match="at least one"):
+        subset_model(model, np.zeros(6, dtype=bool))
+    with pytest.raises(EvaluationError, match="at least one"):
+        subset_model(model, np.ones(5, dtype=bool))

@@ -192,6 +192,9 @@ register(
 SUCCESS_QUERIES = 300
 SUCCESS_K_RANGE = (10, 80)
 SUCCESS_K_STEP = 10
+#: ``--landing-queries`` default: :data:`graspgmm.evaluation.DEFAULT_LANDING_QUERIES` (a test
+#: checks they agree; the CLI does not import the evaluation to build its help).
+LANDING_QUERIES = 2000
 
 _FIT_EPILOG = """K rules (--components):
   success  fit the sweep; execute each component's mean grasp in the simulator and keep
@@ -201,7 +204,11 @@ _FIT_EPILOG = """K rules (--components):
            and keep the K with the highest success (default; FINDINGS.md: BIC picks far
            too few components for grasp data); last, the planner threshold sigma in
            1, 0.5, 0.2, 0.1 by the same queries at that K, stored in the model
-           (metadata planner_sigma, the planner's default)
+           (metadata planner_sigma, the planner's default); then --landing-queries more
+           held-out queries (seed --seed + 104729 + round) are planned and executed, and
+           the components whose planned grasps succeed less than 80% of the time (with
+           at least 3 of them) are dropped, for up to 3 rounds (metadata
+           components_landing)
   auto     largest K whose CV held-out log-likelihood is within one standard error of
            the best (no simulation)
   cv       K of the best CV held-out log-likelihood
@@ -246,6 +253,15 @@ def _fit_arguments(p: argparse.ArgumentParser) -> None:
         default=SUCCESS_QUERIES,
         metavar="N",
         help=f"success rule: held-out queries evaluated per K (default {SUCCESS_QUERIES})",
+    )
+    p.add_argument(
+        "--landing-queries",
+        type=_nonneg_int,
+        default=LANDING_QUERIES,
+        metavar="N",
+        help="success rule: after K and sigma, plan N more held-out queries per round and "
+        "drop the components whose planned grasps succeed less than 80%% of the time "
+        f"(default {LANDING_QUERIES}; 0: off)",
     )
     p.add_argument(
         "--keep-all-components",
@@ -294,6 +310,7 @@ def _fit_by_success(args: argparse.Namespace) -> int:
             workers=args.workers,
             progress=not args.no_progress,
             validate=not args.keep_all_components,
+            landing_queries=0 if args.keep_all_components else args.landing_queries,
         )
     t_success = time.perf_counter() - t0 - t_sweep
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -309,6 +326,11 @@ def _fit_by_success(args: argparse.Namespace) -> int:
         best = model.metadata["planner_sigma"]
         for sg, sc in zip(ss["sigmas"], ss["success"], strict=True):
             print(f"  {sg:<5g}{sc:7.1%}{'  <-' if sg == best else ''}")
+    landing = model.metadata.get("components_landing")
+    if landing:
+        print("landing  components  success  dropped")
+        for i, rd in enumerate(landing["rounds"]):
+            print(f"  {i:<7d}{rd['components']:<12d}{rd['success']:7.1%}  {len(rd['dropped'])}")
     print(
         f"K = {k} (success on {args.success_queries} queries, seed {seed}; auto would pick "
         f"{result.k}) on {len(ds)} grasps, {args.encoding}: sweep {t_sweep:.0f} s, success "

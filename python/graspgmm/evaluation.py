@@ -1087,6 +1087,7 @@ def _plan_per_query(q_poses, q_dist, batch, p_pose, p_joints, plan_nom) -> dict:
         "mahalanobis": np.asarray(batch.mahalanobis),
         "plan_clearance": np.asarray(batch.clearance),
         "plan_attempts": np.asarray(batch.attempts),
+        "plan_component": np.asarray(batch.component),
         "plan": plan_nom,
     }
 
@@ -1311,7 +1312,7 @@ def evaluate(
         **{k: pq[k] for k in ("projected", "mahalanobis")},
         "plan_time_us": plan_ns / 1e3,
         "plan_time_core_us": core_ns / 1e3,
-        **{k: pq[k] for k in ("plan_clearance", "plan_attempts", "plan")},
+        **{k: pq[k] for k in ("plan_clearance", "plan_attempts", "plan_component", "plan")},
         "plan_robust": plan_rob,
         "baseline_index": b_idx,
         "baseline": base_nom,
@@ -1689,9 +1690,11 @@ def choose_sigma(
     return best, scores
 
 
-def fit_model_by_success(fit_result, dataset_path, sigmas=SIGMA_GRID, **kwargs) -> tuple:
-    """Choose K of a sweep by :func:`success_scores`, then σ by :func:`choose_sigma`, and
-    export that K's model.
+def fit_model_by_success(
+    fit_result, dataset_path, sigmas=SIGMA_GRID, landing_queries: int = 0, **kwargs
+) -> tuple:
+    """Choose K of a sweep by :func:`success_scores`, then σ by :func:`choose_sigma`, export
+    that K's model and, with ``landing_queries``, prune it by :func:`prune_by_landing`.
 
     The model's metadata get ``k_rule = "success"`` and ``k_success``: the queries, the seed,
     the K evaluated, their success rates and the K the likelihood rule of the fit picked; and
@@ -1704,6 +1707,9 @@ def fit_model_by_success(fit_result, dataset_path, sigmas=SIGMA_GRID, **kwargs) 
     dataset_path : path
     sigmas : iterable of float or None
         Candidates for σ, tried at the chosen K; None keeps σ = 1 (no ``planner_sigma``).
+    landing_queries : int
+        Queries per round of :func:`prune_by_landing` (seed :data:`LANDING_SEED` plus the
+        seed offset of ``seed``); 0 (default) skips it.
     **kwargs
         Passed to :func:`success_scores` (``ks``, ``validate`` and the options of
         :func:`planned_success`; K is scored at ``sigma``, by default 1).
@@ -1734,7 +1740,173 @@ def fit_model_by_success(fit_result, dataset_path, sigmas=SIGMA_GRID, **kwargs) 
         "k_likelihood": int(fit_result.k),
         "validated": bool(kwargs.get("validate", True)),
     }
-    return k, scores, fit_result.model_for(k, rule="success")
+    model = fit_result.model_for(k, rule="success")
+    if landing_queries:
+        opts = {
+            k_: v
+            for k_, v in kwargs.items()
+            if k_ in PLANNED_OPTIONS
+            and k_ not in ("queries", "seed")
+            and (k_ != "sigma" or sigmas is None)
+        }
+        offset = int(kwargs.get("seed", SUCCESS_SEED)) - SUCCESS_SEED
+        model, _ = prune_by_landing(
+            model, dataset_path, queries=landing_queries, seed=LANDING_SEED + offset, **opts
+        )
+    return k, scores, model
+
+
+#: Seed of the queries whose landings prune components (:func:`prune_by_landing`): neither
+#: the K choice's (:data:`SUCCESS_SEED`) nor the final evaluation's (0).
+LANDING_SEED = 104729
+#: :func:`prune_by_landing`'s defaults: queries per round, the least success a component's
+#: landings must reach, the landings below which a component is not judged, rounds.
+DEFAULT_LANDING_QUERIES = 2000
+DEFAULT_LANDING_MIN_SUCCESS = 0.8
+DEFAULT_LANDING_MIN_COUNT = 3
+DEFAULT_LANDING_ROUNDS = 3
+
+
+def subset_model(model, keep: np.ndarray, metadata: dict | None = None):
+    """The mixture of ``model``'s components where ``keep`` is true, priors renormalized.
+
+    Parameters
+    ----------
+    model : graspgmm.GmmModel
+    keep : ndarray of bool, shape (K,)
+        At least one true.
+    metadata : dict, optional
+        Replaces the model's (``n_components`` is set either way).
+
+    Returns
+    -------
+    graspgmm.GmmModel
+        With the model's normalization, encoding and geometry.
+    """
+    keep = np.asarray(keep, dtype=bool)
+    if keep.shape != (model.n_components,) or not keep.any():
+        raise EvaluationError(
+            f"keep must be {model.n_components} booleans, at least one true; got {keep.shape}"
+        )
+    md = dict(model.metadata if metadata is None else metadata)
+    md["n_components"] = int(keep.sum())
+    w = np.asarray(model.priors)[keep]
+    return graspgmm.GmmModel(
+        w / w.sum(),
+        np.asarray(model.means)[keep],
+        np.asarray(model.covariances)[keep],
+        list(model.query_dims),
+        list(model.output_dims),
+        np.asarray(model.mean),
+        np.asarray(model.scale),
+        model.orientation_encoding,
+        md,
+        geometry=model.geometry,
+    )
+
+
+def prune_by_landing(
+    model,
+    dataset_path,
+    *,
+    queries: int = DEFAULT_LANDING_QUERIES,
+    seed: int = LANDING_SEED,
+    min_success: float = DEFAULT_LANDING_MIN_SUCCESS,
+    min_landings: int = DEFAULT_LANDING_MIN_COUNT,
+    rounds: int = DEFAULT_LANDING_ROUNDS,
+    workers: int = 1,
+    progress: bool = False,
+    **kwargs,
+) -> tuple:
+    """Drop the components whose planned grasps fail: the planner's own landings, judged.
+
+    A component's mean grasp can succeed while the grasps the planner actually returns near
+    it fail: the projection lands on the ends of its long axes, and on thin parts a grasp
+    1-2 mm from a good one can lose force closure (on the built-in airplane one component
+    received 61 of 1,000 queries and 42 of them failed, with its mean grasp and 15 of 16
+    random points as near succeeding). So the model plans ``queries`` held-out queries
+    (:func:`planned_success`, seed ``seed + round``), each executed grasp is credited to the
+    component that produced it, and every component with at least ``min_landings`` landings
+    and a success rate below ``min_success`` is dropped. The queries of a dropped component
+    land elsewhere, so this repeats, with fresh queries, until nothing is dropped or for
+    ``rounds`` rounds. All components are never dropped.
+
+    Parameters
+    ----------
+    model : graspgmm.GmmModel
+        With its planner σ in its metadata (``planner_sigma``) unless ``sigma`` is given.
+    dataset_path : path
+        The training set (its metadata name the hand, object and contact model).
+    queries, seed, min_success, min_landings, rounds
+        As above; ``queries`` 0 returns the model unchanged.
+    workers, progress
+        As in :func:`evaluate`.
+    **kwargs
+        Other options of :func:`planned_success` (``sigma``, ``check_geometry``, ...).
+
+    Returns
+    -------
+    model : graspgmm.GmmModel
+        The kept components, priors renormalized; metadata ``components_landing`` records
+        the rule and each round (``components``, ``success``, ``dropped`` as indices into
+        that round's model).
+    record : dict
+        That metadata entry.
+
+    Raises
+    ------
+    EvaluationError
+        Bad options (negative counts, ``min_success`` outside [0, 1]) or files.
+    """
+    for name, v in (("queries", queries), ("rounds", rounds), ("min_landings", min_landings)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
+            raise EvaluationError(f"{name} must be a non-negative integer, got {v!r}")
+    if not (isinstance(min_success, int | float) and 0.0 <= min_success <= 1.0):
+        raise EvaluationError(f"min_success must be in [0, 1], got {min_success!r}")
+    unknown = sorted(set(kwargs) - set(PLANNED_OPTIONS))
+    if unknown or "queries" in kwargs or "seed" in kwargs:
+        raise EvaluationError(f"prune_by_landing: unknown option(s) {', '.join(unknown)}")
+    record = {
+        "queries": int(queries),
+        "seed": int(seed),
+        "min_success": float(min_success),
+        "min_landings": int(min_landings),
+        "rule": "components whose planned grasps on held-out queries succeed less often "
+        "than min_success (with at least min_landings of them) are dropped, round by round",
+        "rounds": [],
+    }
+    for r in range(int(rounds) if queries else 0):
+        run = planned_success(
+            model=model,
+            dataset=dataset_path,
+            queries=int(queries),
+            seed=int(seed) + r,
+            workers=workers,
+            progress=progress,
+            **kwargs,
+        )
+        pq = run["per_query"]
+        k = model.n_components
+        ok = _success(pq["plan"])
+        landed = np.bincount(pq["plan_component"], minlength=k)
+        good = np.bincount(pq["plan_component"], weights=ok, minlength=k)
+        # success < min_success  <=>  good < min_success * landed (no division by zero)
+        bad = (landed >= min_landings) & (good < min_success * landed)
+        if bad.all():
+            bad[:] = False
+        record["rounds"].append(
+            {
+                "components": int(k),
+                "success": float(run["summary"]["success_rate"]),
+                "dropped": np.flatnonzero(bad).tolist(),
+            }
+        )
+        if not bad.any():
+            break
+        model = subset_model(model, ~bad)
+    md = dict(model.metadata)
+    md["components_landing"] = record
+    return subset_model(model, np.ones(model.n_components, dtype=bool), md), record
 
 
 # ---------------------------------------------------------------- report

@@ -105,6 +105,8 @@ SUCCESS_SEED_OFFSET = 7919
 DEFAULT_STARTS = 1500
 DEFAULT_QUERIES = 3000
 DEFAULT_SUCCESS_QUERIES = 300
+#: Queries per round of the landing pruning (:func:`graspgmm.evaluation.prune_by_landing`).
+DEFAULT_LANDING_QUERIES = 2000
 DEFAULT_LIFT_QUERIES = 100
 DEFAULT_K_RANGE = (5, 80)
 DEFAULT_K_STEP = 5
@@ -288,6 +290,9 @@ class TableOptions:
         ``success``, ``auto``, ``cv``, ``bic`` or an integer K.
     success_queries : int
         Queries per K with ``components="success"``.
+    landing_queries : int
+        With ``components="success"``: queries per round of
+        :func:`graspgmm.evaluation.prune_by_landing` at the chosen K and σ; 0 skips it.
     k_range, k_step : (int, int), int
         The sweep of the K choice.
     encoding : str
@@ -316,6 +321,7 @@ class TableOptions:
     candidates_scale: float = 1.0
     components: str = "success"
     success_queries: int = DEFAULT_SUCCESS_QUERIES
+    landing_queries: int = DEFAULT_LANDING_QUERIES
     k_range: tuple[int, int] = DEFAULT_K_RANGE
     k_step: int = DEFAULT_K_STEP
     encoding: str = "rot6"
@@ -621,9 +627,23 @@ def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
             if opts.sigma is None:
                 sigma, sigma_scores = choose_sigma(result, data, k, **run)
         model = result.model_for(k, rule="success")
+        if opts.landing_queries:
+            from graspgmm.evaluation import LANDING_SEED, prune_by_landing
+
+            with _quiet_stdout():
+                model, landing = prune_by_landing(
+                    model,
+                    data,
+                    queries=opts.landing_queries,
+                    seed=LANDING_SEED + opts.seed,
+                    workers=opts.workers,
+                    **({} if opts.sigma is None else {"sigma": opts.sigma}),
+                )
         info = {"k": int(k), "rule": "success", "k_auto": int(result.k)}
         info["scores"] = {str(kk): float(v) for kk, v in sorted(scores.items())}
         info["components_kept"] = int(model.n_components)
+        if opts.landing_queries:
+            info["landing"] = landing["rounds"]
         if opts.sigma is None:
             info["sigma"] = float(sigma)
             info["sigma_scores"] = {f"{s:g}": float(v) for s, v in sorted(sigma_scores.items())}
@@ -851,8 +871,10 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         "components": opts.components,
         "success_queries": opts.success_queries if opts.components == "success" else None,
         "sigma": opts.sigma if opts.components == "success" else None,
-        # 2: the success rule validates components and chooses sigma (the fit is redone).
-        "success_rule": 2 if opts.components == "success" else None,
+        # 2: the success rule validates components and chooses sigma; 3: and prunes them by
+        # their planned grasps' landings (the fit is redone).
+        "success_rule": 3 if opts.components == "success" else None,
+        "landing_queries": opts.landing_queries if opts.components == "success" else None,
         "k_range": list(opts.k_range),
         "k_step": opts.k_step,
         "encoding": opts.encoding,
@@ -1159,6 +1181,7 @@ def command_line(rows: Sequence[Row], opts: TableOptions) -> str:
         "candidates_scale": "--candidates-scale",
         "components": "--components",
         "success_queries": "--success-queries",
+        "landing_queries": "--landing-queries",
         "k_step": "--k-step",
         "encoding": "--encoding",
         "seed": "--seed",
@@ -1293,6 +1316,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"queries per K with --components success (default {DEFAULT_SUCCESS_QUERIES})",
     )
     p.add_argument(
+        "--landing-queries",
+        type=nonneg_int,
+        default=DEFAULT_LANDING_QUERIES,
+        metavar="N",
+        help="with --components success: queries per round of the landing pruning (the "
+        "components whose planned grasps succeed less than 80%% of the time are dropped; "
+        f"default {DEFAULT_LANDING_QUERIES}, 0: off)",
+    )
+    p.add_argument(
         "--k-range",
         type=_k_range,
         default=DEFAULT_K_RANGE,
@@ -1385,6 +1417,7 @@ def options_from_args(args: argparse.Namespace) -> TableOptions:
         candidates_scale=args.candidates_scale,
         components=args.components,
         success_queries=args.success_queries,
+        landing_queries=args.landing_queries,
         k_range=tuple(args.k_range),
         k_step=args.k_step,
         encoding=args.encoding,
