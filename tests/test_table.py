@@ -16,7 +16,7 @@ ROW = "barrett_cylinder"
 TINY = [
     "--rows", ROW, "--candidates", "200", "--queries", "20", "--components", "success",
     "--k-range", "2:3", "--k-step", "1", "--success-queries", "10", "--lift-queries", "0",
-    "--workers", "1", "--no-progress",
+    "--landing-queries", "20", "--workers", "1", "--no-progress",
 ]  # fmt: skip
 
 
@@ -26,6 +26,7 @@ def _opts(graspit_dir: Path) -> table.TableOptions:
         candidates=200,
         components="success",
         success_queries=10,
+        landing_queries=20,
         k_range=(2, 3),
         k_step=1,
         lift_queries=0,
@@ -89,8 +90,13 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
         assert (out / "state" / f"{ROW}.{step}.json").is_file()
     summary = json.loads((out / "eval" / f"{ROW}.json").read_text())
     assert summary["queries"] == 20 and summary["hand"] == "barrett"
-    assert summary["components"] in (2, 3)
+    assert summary["components"] in (1, 2, 3)
     assert summary["core_batch_plan_us"] > 0
+    fit = json.loads((out / "state" / f"{ROW}.fit.json").read_text())
+    assert fit["inputs"]["landing_queries"] == 20 and fit["inputs"]["success_rule"] == 3
+    model = json.loads((out / "models" / f"{ROW}.json").read_text())
+    rounds = model["metadata"]["components_landing"]["rounds"]
+    assert fit["fit"]["landing"] == rounds and rounds[0]["components"] >= summary["components"]
 
     md = (out / "results.md").read_text()
     first, extra = _md_tables(md)[:2]

@@ -189,8 +189,10 @@ register(
 #: (the likelihood rules keep :data:`graspgmm.fitting.DEFAULT_K_RANGE` and ``DEFAULT_K_STEP``).
 #: Small K are left out: they never win on success and their failed grasps are the slowest
 #: to execute (K = 5: 0.67 s per grasp against 0.1 s at K = 45 on the shoe, docs/fitting.md).
+#: Up to 160, as the session-3 table ran: thin parts want many components (the ashtray chose
+#: K = 100, the P-51 K = 140, docs/results.md).
 SUCCESS_QUERIES = 300
-SUCCESS_K_RANGE = (10, 80)
+SUCCESS_K_RANGE = (10, 160)
 SUCCESS_K_STEP = 10
 #: ``--landing-queries`` default: :data:`graspgmm.evaluation.DEFAULT_LANDING_QUERIES` (a test
 #: checks they agree; the CLI does not import the evaluation to build its help).
@@ -214,7 +216,7 @@ _FIT_EPILOG = """K rules (--components):
   cv       K of the best CV held-out log-likelihood
   bic      BIC's argmin (the paper's rule)
   K        this many components, no sweep
-The success rule sweeps K = 10..80 step 10 by default, the others K = 5..80 step 5.
+The success rule sweeps K = 10..160 step 10 by default, the others K = 5..80 step 5.
 Runs are reproducible: the same data, options and --seed give the same model file."""
 
 

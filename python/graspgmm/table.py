@@ -108,8 +108,9 @@ DEFAULT_SUCCESS_QUERIES = 300
 #: Queries per round of the landing pruning (:func:`graspgmm.evaluation.prune_by_landing`).
 DEFAULT_LANDING_QUERIES = 2000
 DEFAULT_LIFT_QUERIES = 100
-DEFAULT_K_RANGE = (5, 80)
-DEFAULT_K_STEP = 5
+#: The sweep of ``graspgmm fit``'s success rule (``graspgmm.cli.SUCCESS_K_RANGE``).
+DEFAULT_K_RANGE = (10, 160)
+DEFAULT_K_STEP = 10
 #: Candidates for an ad-hoc Barrett row on another built-in object (``barrett_<object>``).
 DEFAULT_CANDIDATES = 2000
 
@@ -1329,10 +1330,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=_k_range,
         default=DEFAULT_K_RANGE,
         metavar="LO:HI",
-        help="sweep range of the K choice (default 5:80)",
+        help="sweep range of the K choice (default 10:160)",
     )
     p.add_argument(
-        "--k-step", type=positive_int, default=DEFAULT_K_STEP, help="sweep step (default 5)"
+        "--k-step", type=positive_int, default=DEFAULT_K_STEP, help="sweep step (default 10)"
     )
     p.add_argument(
         "--encoding",
