@@ -20,9 +20,18 @@ principal moments); ``spinning_friction``, ``rolling_friction`` (PyBullet's, han
 object); ``open_finger`` (index of a finger whose closing joints are opened to their lower
 limits before the test: a negative control).
 ``"evaluator": true`` runs :class:`graspgmm.evaluation.LiftTest` itself (with
-:data:`EVALUATOR_KEYS`, no diagnostics). Default: ``[{}]``, the evaluator's settings before
-the lift-test fix of 12 Dec (PyBullet's margins, the URDF's damping, 0.1 rad squeeze).
-Each variant runs in a fresh scene. Results are printed as JSON lines.
+:data:`EVALUATOR_KEYS`, no diagnostics); with any of :data:`TRIAL_KEYS` (``grip``,
+``grip_velocity``, ``grip_stiffness``, ``grip_damping``, ``grip_ramp``, ``settle_hold``,
+``sub_steps``, ``decomposition_threshold``, ``max_hulls``: see :class:`TrialLift`) or
+``"diag": true`` (per-phase contacts and normal force, :class:`DiagLift`) it runs the
+evaluator's test through :class:`TrialLift`, which at its defaults is the same protocol.
+With either kind of variant, ``engine`` (a dict of ``pybullet.setPhysicsEngineParameter``
+options, e.g. ``{"numSubSteps": 4}``) and ``dynamics`` (a dict of ``pybullet.changeDynamics``
+options for every hand link and the free object, e.g. ``{"contactStiffness": 3e4,
+"contactDamping": 300}``) are applied after the test is built. Default: ``[{}]``, the
+evaluator's settings before the lift-test fix of 12 Dec (PyBullet's margins, the URDF's
+damping, 0.1 rad squeeze). Each variant runs in a fresh scene. Results are printed as JSON
+lines. The measurements: docs/evaluation.md (lift test).
 """
 
 from __future__ import annotations
@@ -50,6 +59,21 @@ EVALUATOR_KEYS = (
     "rolling_friction",
     "seconds",
     "dt",
+    "contact_stiffness",
+    "contact_damping",
+)
+
+#: Variant keys of :class:`TrialLift`: experiments on top of the evaluator's LiftTest.
+TRIAL_KEYS = (
+    "grip",
+    "grip_velocity",
+    "grip_stiffness",
+    "grip_damping",
+    "grip_ramp",
+    "settle_hold",
+    "sub_steps",
+    "decomposition_threshold",
+    "max_hulls",
 )
 
 #: Variant keys passed to :class:`graspgmm.evaluation.LiftTest` as they are.
@@ -68,6 +92,186 @@ LIFT_KEYS = (
     "position_gain",
     "grip_torque",
 )
+
+
+class TrialLift(ev.LiftTest):
+    """The evaluator's :class:`graspgmm.evaluation.LiftTest` with the experiments of 12 Dec
+    (docs/evaluation.md, lift test); at the defaults it runs exactly the evaluator's test.
+
+    ``grip``: ``"position"`` (the evaluator's), ``"stall"`` (closing joints velocity-controlled
+    at ``grip_velocity`` rad/s with force = the torque bound: a motor at stall torque) or
+    ``"spring"`` (closing joints torque-controlled as a bounded joint spring,
+    ``grip_stiffness (target - q) - grip_damping q'``, the target moving from the closed angle
+    to ``squeeze`` rad past it over ``grip_ramp`` s). ``settle_hold`` (s): the object is fixed
+    in place by a constraint for this long before the gravity-free ``settle``.
+    ``sub_steps``: PyBullet's ``numSubSteps``, with every motor's force divided by it, since
+    PyBullet bounds a motor's impulse by ``force * fixedTimeStep`` in *each* substep (with
+    force = the bound, N substeps multiply the torque bound by N).
+    ``decomposition_threshold``, ``max_hulls``: CoACD parameters of a concave object's
+    free body.
+    """
+
+    def __init__(
+        self,
+        executor: ev.Executor,
+        *,
+        grip: str = "position",
+        grip_velocity: float = 0.05,
+        grip_stiffness: float = 20.0,
+        grip_damping: float = 0.1,
+        grip_ramp: float = 0.25,
+        settle_hold: float = 0.0,
+        sub_steps: int = 1,
+        decomposition_threshold: float | None = None,
+        max_hulls: int = 32,
+        **kw,
+    ) -> None:
+        super().__init__(executor, **kw)
+        pb, cid = self.pb, self.cid
+        if grip not in ("position", "stall", "spring"):
+            raise ValueError(f"grip must be 'position', 'stall' or 'spring', not {grip!r}")
+        self.grip, self.grip_velocity = grip, float(grip_velocity)
+        self.grip_stiffness, self.grip_damping = float(grip_stiffness), float(grip_damping)
+        self.grip_ramp, self.settle_hold = float(grip_ramp), float(settle_hold)
+        self.sub_steps = int(sub_steps)
+        self.motor_force = self.effort / self.sub_steps
+        if self.sub_steps > 1:
+            pb.setPhysicsEngineParameter(numSubSteps=self.sub_steps, physicsClientId=cid)
+        if decomposition_threshold is not None:  # rebuild the free body, same dynamics
+            info = pb.getDynamicsInfo(self.body, -1, physicsClientId=cid)
+            pb.removeBody(self.body, physicsClientId=cid)
+            self.body, self.com = ev.free_object_body(
+                executor, self.mass, self.erode, decomposition_threshold, max_hulls
+            )
+            pb.changeDynamics(
+                self.body,
+                -1,
+                lateralFriction=info[1],
+                rollingFriction=info[6],
+                spinningFriction=info[7],
+                physicsClientId=cid,
+            )
+            self._park()
+
+    def run(self, q: np.ndarray) -> bool:
+        pb, cid, sc = self.pb, self.cid, self.ex.scene
+        hand = self.ex.hand
+        target = np.where(self.closing, np.minimum(q + self.squeeze, hand.upper), q)
+        self.present(q)
+        spring = self.grip == "spring"
+        for j, tq, fe, c in zip(sc._jidx, target, self.motor_force, self.closing, strict=True):
+            if c and self.grip != "position":
+                pb.setJointMotorControl2(
+                    sc.hand_id,
+                    j,
+                    pb.VELOCITY_CONTROL,
+                    targetVelocity=0.0 if spring else self.grip_velocity,
+                    force=0.0 if spring else float(fe),
+                    physicsClientId=cid,
+                )
+            else:
+                pb.setJointMotorControl2(
+                    sc.hand_id,
+                    j,
+                    pb.POSITION_CONTROL,
+                    targetPosition=float(tq),
+                    force=float(fe),
+                    maxVelocity=self.max_velocity,
+                    physicsClientId=cid,
+                )
+        cj = [j for j, c in zip(sc._jidx, self.closing, strict=True) if c]
+        q0, tq, fe = q[self.closing], target[self.closing], self.effort[self.closing]
+        ramp = max(1, round(self.grip_ramp / self.dt))
+        k = [0]
+
+        def step() -> None:
+            if spring:
+                s = min(1.0, k[0] / ramp)
+                st = pb.getJointStates(sc.hand_id, cj, physicsClientId=cid)
+                qq, qd = np.array([x[0] for x in st]), np.array([x[1] for x in st])
+                tau = self.grip_stiffness * (q0 + s * (tq - q0) - qq) - self.grip_damping * qd
+                pb.setJointMotorControlArray(
+                    sc.hand_id,
+                    cj,
+                    pb.TORQUE_CONTROL,
+                    forces=np.clip(tau, -fe, fe).tolist(),
+                    physicsClientId=cid,
+                )
+                k[0] += 1
+            pb.stepSimulation(physicsClientId=cid)
+
+        ok = True
+        try:
+            pb.setGravity(0, 0, 0, physicsClientId=cid)
+            hold = round(self.settle_hold / self.dt)
+            fix = None
+            if hold > 0:
+                fix = pb.createConstraint(
+                    self.body,
+                    -1,
+                    -1,
+                    -1,
+                    pb.JOINT_FIXED,
+                    [0, 0, 0],
+                    [0, 0, 0],
+                    self.com.tolist(),
+                    physicsClientId=cid,
+                )
+            for i in range(hold + self.settle_steps):
+                if i == hold and fix is not None:
+                    pb.removeConstraint(fix, physicsClientId=cid)
+                step()
+            ok = self.gravity_phases(step)
+        finally:
+            self.release(q)
+        return ok
+
+
+class DiagLift(TrialLift):
+    """:class:`TrialLift` (at its defaults the evaluator's LiftTest) with diagnostics in
+    ``detail``: contacts and PyBullet's padded distance at the start (its collision query can
+    change a chaotic outcome), the settled contacts and total normal force, and after each
+    gravity phase its shift / rotation, the links in contact and their total normal force (N).
+    """
+
+    detail: dict
+
+    def _contacts(self) -> tuple[list[str], float]:
+        pb, sc = self.pb, self.ex.scene
+        cps = pb.getContactPoints(sc.hand_id, self.body, physicsClientId=self.cid)
+        links = sorted({sc._link_name.get(c[3], str(c[3])) for c in cps})
+        return links, round(sum(c[9] for c in cps), 2)
+
+    def present(self, q: np.ndarray) -> None:
+        super().present(q)
+        pb, sc = self.pb, self.ex.scene
+        pb.performCollisionDetection(physicsClientId=self.cid)
+        cps = pb.getContactPoints(sc.hand_id, self.body, physicsClientId=self.cid)
+        self._start = {
+            "contacts_start": len(cps),
+            "raw_distance_start_mm": round(1e3 * min([c[8] for c in cps], default=np.nan), 2),
+        }
+
+    def gravity_phases(self, step, record: list | None = None) -> bool:
+        d = self.detail = dict(self._start)
+        pos0, _ = self.pb.getBasePositionAndOrientation(self.body, physicsClientId=self.cid)
+        d["squeeze_drift_mm"] = round(1e3 * float(np.linalg.norm(np.subtract(pos0, self.com))), 1)
+        d["settled_contacts"], d["settled_normal_force_n"] = self._contacts()
+        d["phases"] = phases = []
+        count = [0]
+
+        def diag_step() -> None:
+            step()
+            count[0] += 1
+            if count[0] % self.steps == 0:
+                links, force = self._contacts()
+                phases.append({"links": len(links), "force_n": force, "in_contact": links})
+
+        rec: list = []
+        ok = super().gravity_phases(diag_step, rec)
+        for ph, r in zip(phases, rec, strict=False):
+            ph["mm_deg"] = r
+        return ok
 
 
 class ReplayLift(ev.LiftTest):
@@ -279,9 +483,10 @@ def replay(data: Path, grasps: int, variants: list[dict]) -> list[dict]:
     summaries = []
     for var in variants:
         ex = ev.Executor(spec)  # fresh: the variants change the hand's dynamics
-        if var.get("evaluator"):  # graspgmm.evaluation.LiftTest itself (no diagnostics)
-            keys = EVALUATOR_KEYS
-            lt = ev.LiftTest(ex, **{k: var[k] for k in keys if k in var})
+        if var.get("evaluator"):  # graspgmm.evaluation.LiftTest, itself when no trial keys
+            trial = {k: var[k] for k in TRIAL_KEYS if k in var}
+            cls = DiagLift if var.get("diag") else TrialLift if trial else ev.LiftTest
+            lt = cls(ex, **{k: var[k] for k in EVALUATOR_KEYS if k in var}, **trial)
         else:
             lt = ReplayLift(ex, **{k: var[k] for k in LIFT_KEYS if k in var})
         pb, cid = lt.pb, lt.cid
@@ -310,6 +515,12 @@ def replay(data: Path, grasps: int, variants: list[dict]) -> list[dict]:
                     localInertiaDiagonal=[var["link_inertia"]] * 3,
                     physicsClientId=cid,
                 )
+        if "engine" in var:  # PyBullet setPhysicsEngineParameter options
+            pb.setPhysicsEngineParameter(**var["engine"], physicsClientId=cid)
+        if "dynamics" in var:  # PyBullet changeDynamics options, hand links and free object
+            for li in [-1, *range(pb.getNumJoints(ex.scene.hand_id, physicsClientId=cid))]:
+                pb.changeDynamics(ex.scene.hand_id, li, **var["dynamics"], physicsClientId=cid)
+            pb.changeDynamics(lt.body, -1, **var["dynamics"], physicsClientId=cid)
         if "body_margin" in var:
             pb.changeDynamics(lt.body, -1, collisionMargin=var["body_margin"], physicsClientId=cid)
         held = tried = 0
@@ -330,6 +541,7 @@ def replay(data: Path, grasps: int, variants: list[dict]) -> list[dict]:
                 detail: dict = {}
                 if var.get("evaluator"):
                     detail["held"] = bool(lt.run(q))
+                    detail.update(getattr(lt, "detail", {}))
                 else:
                     lt.run(q, detail)
                 line.update(detail)

@@ -14,6 +14,8 @@ import graspgmm
 from graspgmm.cli import main
 from graspgmm.dataset import GraspDataset
 from graspgmm.evaluation import (
+    DEFAULT_LIFT_CONTACT_DAMPING,
+    DEFAULT_LIFT_CONTACT_STIFFNESS,
     EvaluationError,
     Executor,
     ExecutorSpec,
@@ -289,6 +291,13 @@ def test_lift_holds_training_grasps_and_leaves_the_scene_intact(trained, executo
         np.testing.assert_allclose(again["epsilon"], ds.epsilon[i], rtol=1e-6)
         np.testing.assert_allclose(q2, q, atol=1e-9)
     assert max(held) == 1.0
+    # The contacts are compliant (fingertip pads): on the free object and every hand link.
+    pb, lt = executor.lift.pb, executor.lift
+    for body, link in [(lt.body, -1), (executor.scene.hand_id, -1), (executor.scene.hand_id, 0)]:
+        info = pb.getDynamicsInfo(body, link, physicsClientId=lt.cid)
+        assert info[8:10] == pytest.approx(
+            (DEFAULT_LIFT_CONTACT_DAMPING, DEFAULT_LIFT_CONTACT_STIFFNESS)
+        )
     # Negative control: the same held grasp with an object of 10 kg (98 N, beyond what
     # fingers bounded at 1 N m can grip with mu = 1) falls out.
     i = held.index(1.0)

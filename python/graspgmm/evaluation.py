@@ -123,6 +123,10 @@ EXEC_FIELDS = (
 )
 DEFAULT_LIFT_MASS = 0.3
 DEFAULT_LIFT_SQUEEZE = 0.05
+#: Contact stiffness (N/m) and damping (N s/m) of every hand link and the lift test's free
+#: object: compliant fingertip pads (docs/evaluation.md, lift test).
+DEFAULT_LIFT_CONTACT_STIFFNESS = 3e4
+DEFAULT_LIFT_CONTACT_DAMPING = 300.0
 
 
 class EvaluationError(ValueError):
@@ -549,7 +553,11 @@ def _eroded(hull, d: float):
 
 
 def free_object_body(
-    executor: Executor, mass: float, erode: float | None
+    executor: Executor,
+    mass: float,
+    erode: float | None,
+    threshold: float = 0.05,
+    max_hulls: int = 32,
 ) -> tuple[int, np.ndarray]:
     """The executor's object as a free body of ``mass`` (kg) in its PyBullet scene.
 
@@ -564,6 +572,9 @@ def free_object_body(
         Shrink every hull inwards by this much (m) and remove the body's collision margin, so
         that fingers padded by ``erode`` start at geometric contact rather than inside; None
         keeps the hulls and PyBullet's default margin.
+    threshold, max_hulls : float, int
+        CoACD parameters of a concave object's decomposition
+        (``graspgmm.objects.convex_decomposition``'s defaults).
 
     Returns
     -------
@@ -582,7 +593,11 @@ def free_object_body(
     obj, cid = executor.obj, executor.scene._cid
     mesh = obj.mesh
     convex = mesh.volume >= 0.99 * mesh.convex_hull.volume
-    hulls = [mesh.convex_hull] if convex else convex_decomposition(obj)
+    hulls = (
+        [mesh.convex_hull]
+        if convex
+        else convex_decomposition(obj, threshold=threshold, max_hulls=max_hulls)
+    )
     if erode is not None:
         hulls = [_eroded(h, erode) for h in hulls]
     com = np.asarray(obj.center_of_mass, dtype=float)
@@ -614,7 +629,13 @@ class LiftTest:
     convex to 1%, else its CoACD decomposition, as one compound shape), friction ``mu`` (the
     dataset's), torsional friction ``spinning_friction`` (N m per N: a fingertip pad's;
     at least ``2/3 mu a`` with a soft-finger model) and rolling friction
-    ``rolling_friction`` (m). PyBullet pads the hand's mesh links by a 1 mm collision
+    ``rolling_friction`` (m); the hand's links get the same values, and Bullet combines the
+    torsional and rolling friction of two bodies as ``s_a mu_b + s_b mu_a`` (twice these values
+    at mu = 1). Contacts are compliant, like a fingertip's rubber or silicone pad: every hand
+    link and the object have contact stiffness ``contact_stiffness`` (N/m) and damping
+    ``contact_damping`` (N s/m), which Bullet puts in series (half the stiffness, twice the
+    damping per contact: about 1 mm of pad compression at 15 N); None keeps PyBullet's rigid
+    contacts. PyBullet pads the hand's mesh links by a 1 mm collision
     margin that cannot be removed from a multibody's links, so the free body has no margin
     and its hulls are eroded by the hand links' largest margin: it starts touching, not
     1-2 mm inside the fingers (which kicked it out). The hand's base stays fixed; every
@@ -653,6 +674,8 @@ class LiftTest:
         link_inertia: float = 1e-3,
         spinning_friction: float = 0.01,
         rolling_friction: float = 0.001,
+        contact_stiffness: float | None = DEFAULT_LIFT_CONTACT_STIFFNESS,
+        contact_damping: float = DEFAULT_LIFT_CONTACT_DAMPING,
     ) -> None:
         import pybullet as pb
 
@@ -675,6 +698,9 @@ class LiftTest:
             "spinningFriction": spin,
             "rollingFriction": float(rolling_friction),
         }
+        if contact_stiffness is not None:  # None: PyBullet's rigid contacts
+            fric["contactStiffness"] = float(contact_stiffness)
+            fric["contactDamping"] = float(contact_damping)
         pb.changeDynamics(self.body, -1, **fric, physicsClientId=cid)
         for li in [-1, *range(pb.getNumJoints(sc.hand_id, physicsClientId=cid))]:
             pb.changeDynamics(sc.hand_id, li, **fric, physicsClientId=cid)
