@@ -646,7 +646,9 @@ class LiftTest:
     motor inertia) and no joint damping: with the iCub URDF's 1e-6 kg m² links, the
     iterative contact solver did not converge (blocked motors applied a tenth of their
     bound) and PyBullet's explicit joint damping (1 N m s/rad) swung joints between their
-    torque bounds. PyBullet steps at ``dt`` (1 kHz, 100 solver iterations). The squeeze
+    torque bounds. PyBullet steps at ``dt`` (1 kHz, 100 solver iterations; not with
+    ``numSubSteps``, which bounds a motor's impulse per substep and so multiplies every
+    finger's torque bound by the number of substeps). The squeeze
     settles for ``settle`` s without gravity; then gravity (9.81 m/s²) acts along +x, -x,
     +y, -y, +z, -z in turn, ``seconds`` each, without release. The grasp holds when after
     every phase the object is less than ``max_shift`` (m) and ``max_angle_deg`` from its
