@@ -9,7 +9,9 @@ STAMP := .setup-stamp
 # release mode) with the test and iCub extras.
 $(STAMP): pyproject.toml Cargo.toml crates/gmm-core/Cargo.toml crates/pygrasp/Cargo.toml
 	bash scripts/install-system-deps.sh
-	$(PIP) install -q --upgrade "maturin>=1.5,<2.0"
+	# --no-build-isolation below applies to the dependencies too: cyipopt builds from source and
+	# needs Cython, setuptools and numpy in this environment.
+	$(PIP) install -q --upgrade "maturin>=1.5,<2.0" "cython>=3.0" "setuptools>=64" wheel "numpy>=1.24"
 	$(PIP) install -q --no-build-isolation -e ".[dev,icub]"
 	touch $(STAMP)
 
