@@ -10,7 +10,8 @@ Pipeline
    marching inward from ``r = R + d`` (``R``: the largest vertex distance from ``c``) with
    steps of ``dist(r) - d`` (the distance is 1-Lipschitz along the ray, so no crossing is
    skipped). Surface distances come from :class:`SurfaceDistance`: a k-d tree over 20,000
-   surface samples finds candidate faces, then exact point-triangle distances to those faces.
+   surface samples bounds the distance from above, then exact point-triangle distances to
+   every face whose bounding box is within that bound.
 2. **Planning**: :meth:`graspgmm.Planner.plan_batch` with the object at the world origin
    (world = object frame); single :meth:`~graspgmm.Planner.plan` calls are timed through
    Python (timings are reported, never asserted).
@@ -137,12 +138,13 @@ class EvaluationError(ValueError):
 
 
 class SurfaceDistance:
-    """Unsigned distance from points to a mesh surface, without rtree.
+    """Exact unsigned distance from points to a mesh surface, without rtree.
 
     A k-d tree over ``n_samples`` area-uniform surface samples gives, for each point, the
-    faces of its ``k`` nearest samples; the distance is the exact minimum over those faces'
-    triangles. It equals the true distance unless the nearest face is none of them, which
-    needs a face smaller than the sample spacing next to a much larger one.
+    faces of its ``k`` nearest samples, and the exact distance ``u`` to the nearest of those
+    triangles: an upper bound. The nearest triangle is within ``u`` of the point, so its
+    bounding box is too; the result is the exact minimum over the triangles whose box is
+    within ``u`` (usually a few), so it equals a brute-force minimum over every triangle.
 
     Parameters
     ----------
@@ -159,18 +161,35 @@ class SurfaceDistance:
         self.tree = cKDTree(pts)
         self.face_of = np.asarray(fidx)
         self.triangles = np.asarray(mesh.triangles, dtype=float)
-        self.k = int(k)
+        self.lo = self.triangles.min(axis=1)  # (F, 3) bounding boxes of the triangles
+        self.hi = self.triangles.max(axis=1)
+        self.k = int(min(k, n_samples))
+        # Points per block of the box test: about 2e6 box-point pairs at a time.
+        self._block = max(1, 2_000_000 // len(self.triangles))
+
+    def _to_faces(self, points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+        closest = self._trimesh.triangles.closest_point(self.triangles[faces], points)
+        return np.linalg.norm(closest - points, axis=1)
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """Distances, shape (N,), of ``points`` (N, 3) to the surface (m)."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         _, nn = self.tree.query(points, k=self.k)
-        faces = self.face_of[nn]  # (N, k)
-        tri = self.triangles[faces.reshape(-1)]
-        rep = np.repeat(points, self.k, axis=0)
-        closest = self._trimesh.triangles.closest_point(tri, rep)
-        d = np.linalg.norm(closest - rep, axis=1).reshape(-1, self.k)
-        return d.min(axis=1)
+        nn = nn.reshape(len(points), -1)
+        rep = np.repeat(points, nn.shape[1], axis=0)
+        upper = self._to_faces(rep, self.face_of[nn].reshape(-1)).reshape(nn.shape).min(axis=1)
+        out = upper.copy()
+        for s in range(0, len(points), self._block):
+            p = points[s : s + self._block]
+            # Point-to-box distance: the norm of the per-axis gaps outside [lo, hi].
+            gap = np.maximum(self.lo[None] - p[:, None], 0.0) + np.maximum(
+                p[:, None] - self.hi[None], 0.0
+            )
+            near = np.einsum("nfi,nfi->nf", gap, gap) <= upper[s : s + len(p), None] ** 2
+            rows, faces = np.nonzero(near)
+            if len(rows):
+                np.minimum.at(out, s + rows, self._to_faces(p[rows], faces))
+        return out
 
 
 def sample_queries(
