@@ -172,3 +172,34 @@ def test_timings_live_beside_the_archive(tmp_path):
     # saving without timings removes a stale sidecar
     GraspDataset.from_records(records(2, rng), META, 1, 8).save(tmp_path / "a.npz")
     assert not timings_path(tmp_path / "a.npz").exists()
+
+
+def test_quality_quantile_keeps_the_strongest_grasps_whole():
+    recs = records(40, np.random.default_rng(5), extras=True)
+    ds = GraspDataset.from_records(recs, META, 1, 8)
+    kept = ds.above_quality_quantile(0.25)
+    threshold = np.quantile(ds.epsilon, 0.25)
+    want = [i for i in range(len(ds)) if ds.epsilon[i] >= threshold]
+    assert len(kept) == len(want) == 30
+    for j, i in enumerate(want):  # in order, each grasp with its own contacts and extras
+        np.testing.assert_array_equal(kept.hand_pose[j], ds.hand_pose[i])
+        for a, b in zip(kept.contacts(j), ds.contacts(i), strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert kept.extras["solve_time"][j] == ds.extras["solve_time"][i]
+    assert kept.metadata["quality_filter"] == {
+        "quantile": 0.25,
+        "min_epsilon": float(threshold),
+        "kept": 30,
+        "of": 40,
+    }
+    assert "quality_filter" not in ds.metadata  # the source is not changed
+    assert len(ds.above_quality_quantile(0.0)) == 40
+
+
+@pytest.mark.parametrize("quantile", [1.0, -0.1, float("nan"), 2])
+def test_bad_quality_quantiles_are_errors(quantile):
+    ds = GraspDataset.from_records(records(5, np.random.default_rng(0)), META, 1, 8)
+    with pytest.raises(DatasetError, match=r"quantile must be in \[0, 1\)"):
+        ds.above_quality_quantile(quantile)
+    with pytest.raises(DatasetError, match="empty dataset"):
+        GraspDataset.from_records([], META, 1, 8).above_quality_quantile(0.5)

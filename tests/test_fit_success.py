@@ -12,6 +12,7 @@ from graspgmm.evaluation import (
     DEFAULT_LANDING_QUERIES,
     LANDING_SEED,
     SIGMA_GRID,
+    SIGMA_K_CANDIDATES,
     SUCCESS_SEED,
     EvaluationError,
     Executor,
@@ -143,7 +144,14 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     assert md["k_success"]["k_likelihood"] >= 2
     scores = dict(zip(md["k_success"]["ks"], md["k_success"]["success"], strict=True))
     fitted = md["components_validated"]["fitted"]
-    assert fitted == max(sorted(scores), key=lambda k: scores[k])
+    # K and sigma together: sigma was chosen for the best K at sigma = 1 and the runners-up,
+    # and the chosen K is the candidate with the best success at its best sigma.
+    cands = md["k_sigma"]
+    assert len(cands) == min(SIGMA_K_CANDIDATES, len(ks))
+    assert cands[0]["k"] == max(sorted(scores), key=lambda k: scores[k])
+    assert [c["k"] for c in cands] == sorted(scores, key=lambda k: (-scores[k], k))[: len(cands)]
+    best = max(max(c["success"]) for c in cands)
+    assert fitted == next(c["k"] for c in cands if max(c["success"]) == best)
     kept = md["components_validated"]["succeeded"] or fitted  # none succeeded: all kept
     landing = md["components_landing"]
     assert landing["queries"] == 12 and landing["seed"] == LANDING_SEED
@@ -154,6 +162,7 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     sigma = md["planner_sigma"]
     ss = md["sigma_success"]
     assert ss["sigmas"] == sorted(SIGMA_GRID, reverse=True) and sigma in ss["sigmas"]
+    assert ss == {k: v for k, v in next(c for c in cands if c["k"] == fitted).items() if k != "k"}
     assert ss["success"][ss["sigmas"].index(sigma)] == max(ss["success"])
     assert graspgmm.Planner(model).sigma == sigma
     assert graspgmm.Planner(model, sigma=1.0).sigma == 1.0

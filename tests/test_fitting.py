@@ -302,6 +302,27 @@ def test_cli_fit_end_to_end(tmp_path, grasps, capsys):
     assert out.read_bytes() == first
 
 
+def test_cli_fit_on_the_strongest_grasps_writes_the_training_set(tmp_path, grasps):
+    import dataclasses
+
+    from graspgmm.evaluation import find_dataset
+
+    data = tmp_path / "g.npz"
+    eps = np.linspace(0.001, 0.2, len(grasps))
+    dataclasses.replace(grasps, epsilon=eps).save(data)
+    out = tmp_path / "m.json"
+    argv = ["fit", str(data), "--out", str(out), "--components", "6", "--no-progress"]
+    assert main([*argv, "--min-quality-quantile", "0.5"]) == 0
+    train = tmp_path / "m.train.npz"
+    kept = GraspDataset.load(train)
+    assert len(kept) == len(grasps) // 2 and kept.epsilon.min() >= np.quantile(eps, 0.5)
+    md = graspgmm.GmmModel.load(out).metadata
+    assert md["dataset_sha256"] == hashlib.sha256(train.read_bytes()).hexdigest()
+    # `graspgmm evaluate` finds the training set next to the model, not the source.
+    assert find_dataset(out, md) == train
+    assert main([*argv, "--min-quality-quantile", "1.5"]) == 2
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [

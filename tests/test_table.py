@@ -93,7 +93,7 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
     assert summary["components"] in (1, 2, 3)
     assert summary["core_batch_plan_us"] > 0
     fit = json.loads((out / "state" / f"{ROW}.fit.json").read_text())
-    assert fit["inputs"]["landing_queries"] == 20 and fit["inputs"]["success_rule"] == 3
+    assert fit["inputs"]["landing_queries"] == 20 and fit["inputs"]["success_rule"] == 4
     model = json.loads((out / "models" / f"{ROW}.json").read_text())
     rounds = model["metadata"]["components_landing"]["rounds"]
     assert fit["fit"]["landing"] == rounds and rounds[0]["components"] >= summary["components"]

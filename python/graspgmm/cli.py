@@ -266,6 +266,16 @@ def _fit_arguments(p: argparse.ArgumentParser) -> None:
         f"(default {LANDING_QUERIES}; 0: off)",
     )
     p.add_argument(
+        "--min-quality-quantile",
+        type=float,
+        default=0.0,
+        metavar="F",
+        help="fit only the grasps whose epsilon is at least its F quantile (e.g. 0.25 drops "
+        "the weakest quarter, which seldom survives the lift test); the kept grasps are "
+        "written next to the model as OUT.train.npz, the training set `graspgmm evaluate` "
+        "finds (default 0: every grasp)",
+    )
+    p.add_argument(
         "--keep-all-components",
         action="store_true",
         help="success rule: keep the components whose mean grasp fails in the simulator "
@@ -277,6 +287,8 @@ def _fit(args: argparse.Namespace) -> int:
     from graspgmm.fitting import DEFAULT_K_RANGE, DEFAULT_K_STEP, run_cli
 
     success = args.components == "success"
+    if args.min_quality_quantile:
+        args.data = _quality_filtered(args.data, args.out, args.min_quality_quantile)
     if args.k_range is None:
         args.k_range = SUCCESS_K_RANGE if success else DEFAULT_K_RANGE
     if args.k_step is None:
@@ -284,6 +296,23 @@ def _fit(args: argparse.Namespace) -> int:
     if success:
         return _fit_by_success(args)
     return run_cli(args)
+
+
+def _quality_filtered(data: Path, out: Path, quantile: float) -> Path:
+    """The grasps of ``data`` above the epsilon ``quantile``, saved as ``OUT.train.npz``."""
+    from graspgmm.dataset import GraspDataset
+
+    kept = GraspDataset.load(data).above_quality_quantile(quantile)
+    path = Path(out).with_suffix(".train.npz")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    kept.save(path)
+    qf = kept.metadata["quality_filter"]
+    print(
+        f"kept {qf['kept']} of {qf['of']} grasps (epsilon >= {qf['min_epsilon']:.4g}, the "
+        f"{quantile:g} quantile) -> {path}",
+        file=sys.stderr,
+    )
+    return path
 
 
 def _fit_by_success(args: argparse.Namespace) -> int:

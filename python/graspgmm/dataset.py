@@ -267,6 +267,38 @@ class GraspDataset:
             recs, metadata, parts[0].joints.shape[1], parts[0].joint_angles.shape[1]
         )
 
+    def above_quality_quantile(self, quantile: float) -> GraspDataset:
+        """The grasps whose epsilon is at least its ``quantile`` quantile, in order.
+
+        Weak force closure (small epsilon) is force closure all the same, but it does not hold
+        a real object: replayed through the lift test, the lowest quarter of the Barrett shoe's
+        training grasps held 4 of 20, the highest quarter 19 of 20 (docs/results.md). A model
+        fitted to the kept grasps plans stronger ones. The metadata gain ``quality_filter``:
+        ``{quantile, min_epsilon, kept, of}``.
+
+        Raises
+        ------
+        DatasetError
+            When ``quantile`` is not in [0, 1), or the dataset is empty.
+        """
+        q = float(quantile)
+        if not (0.0 <= q < 1.0):
+            _fail(f"the quality quantile must be in [0, 1), got {quantile!r}")
+        if len(self) == 0:
+            _fail("an empty dataset has no quality quantile")
+        threshold = float(np.quantile(self.epsilon, q))
+        keep = [r for r, e in zip(self.records(), self.epsilon, strict=True) if e >= threshold]
+        meta = dict(self.metadata)
+        meta["quality_filter"] = {
+            "quantile": q,
+            "min_epsilon": threshold,
+            "kept": len(keep),
+            "of": len(self),
+        }
+        return GraspDataset.from_records(
+            keep, meta, self.joints.shape[1], self.joint_angles.shape[1]
+        )
+
     # ------------------------------------------------------------ files
 
     def save(self, path: str | os.PathLike) -> None:

@@ -1737,11 +1737,65 @@ def choose_sigma(
     return best, scores
 
 
+#: K candidates (the best by success at σ = 1) whose σ is chosen before K is final.
+SIGMA_K_CANDIDATES = 3
+
+
+def choose_k_and_sigma(
+    fit_result, dataset_path, scores: dict, sigmas=SIGMA_GRID, top=SIGMA_K_CANDIDATES, **kwargs
+) -> tuple[int, float, dict]:
+    """K and σ together: σ by :func:`choose_sigma` for each of the ``top`` K that scored best
+    at σ = 1 (``scores``, from :func:`success_scores`), then the pair with the highest success.
+
+    K alone is scored at σ = 1, and a smaller σ helps models of many components more than
+    models of few: on the built-in airplane (13 Dec) K = 10 (3 components kept) scored best at
+    σ = 1 (87.5% against 83% at K = 100 and 140), reached only 94% at σ = 0.5, and the planner
+    then leaned on the geometry check's fallback for 60% of its queries. Ties keep the better
+    K at σ = 1. The winner's σ is the model's (``planner_sigma``, ``sigma_success``); metadata
+    ``k_sigma``: the K tried and their σ scores.
+
+    Returns
+    -------
+    k : int
+    sigma : float
+    sigma_scores : dict of float to float
+        The winner's.
+    """
+    from graspgmm.fitting import choose_k
+
+    first = choose_k(fit_result.sweep, "scores", scores=scores)
+    ranked = [first] + [
+        kk for kk in sorted(scores, key=lambda kk: (-scores[kk], kk)) if kk != first
+    ]
+    tried = []
+    for kk in ranked[: max(1, int(top))]:
+        _, sc = choose_sigma(fit_result, dataset_path, kk, sigmas, **kwargs)
+        tried.append((kk, sc))
+    # max() keeps the first of equal pairs: the better K at σ = 1, then the larger σ.
+    k, sc = max(tried, key=lambda t: max(t[1].values()))
+    sigma = max(sc, key=lambda sg: (sc[sg], sg))
+    fit_result.base_metadata["planner_sigma"] = sigma
+    fit_result.base_metadata["sigma_success"] = {
+        "sigmas": sorted(sc, reverse=True),
+        "success": [float(sc[sg]) for sg in sorted(sc, reverse=True)],
+    }
+    fit_result.base_metadata["k_sigma"] = [
+        {
+            "k": int(kk),
+            "sigmas": sorted(v, reverse=True),
+            "success": [float(v[sg]) for sg in sorted(v, reverse=True)],
+        }
+        for kk, v in tried
+    ]
+    return int(k), float(sigma), sc
+
+
 def fit_model_by_success(
     fit_result, dataset_path, sigmas=SIGMA_GRID, landing_queries: int = 0, **kwargs
 ) -> tuple:
-    """Choose K of a sweep by :func:`success_scores`, then σ by :func:`choose_sigma`, export
-    that K's model and, with ``landing_queries``, prune it by :func:`prune_by_landing`.
+    """Choose K of a sweep by :func:`success_scores`, then K and σ together among the best K by
+    :func:`choose_k_and_sigma`, export that K's model and, with ``landing_queries``, prune it
+    by :func:`prune_by_landing`.
 
     The model's metadata get ``k_rule = "success"`` and ``k_success``: the queries, the seed,
     the K evaluated, their success rates and the K the likelihood rule of the fit picked; and
@@ -1773,11 +1827,12 @@ def fit_model_by_success(
         raise EvaluationError("choosing K by success needs a sweep, not an explicit K")
     for key in ("planner_sigma", "sigma_success"):
         fit_result.base_metadata.pop(key, None)
+    fit_result.base_metadata.pop("k_sigma", None)
     scores = success_scores(fit_result, dataset_path, **kwargs)
     k = choose_k(fit_result.sweep, "scores", scores=scores)
     if sigmas is not None:
         opts = {k_: v for k_, v in kwargs.items() if k_ not in ("ks", "validate", "sigma")}
-        choose_sigma(fit_result, dataset_path, k, sigmas, **opts)
+        k, _, _ = choose_k_and_sigma(fit_result, dataset_path, scores, sigmas, **opts)
     sig = inspect.signature(planned_success).parameters
     fit_result.base_metadata["k_success"] = {
         "queries": int(kwargs.get("queries", sig["queries"].default)),

@@ -615,7 +615,7 @@ def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
     info: dict = {"k": int(result.k), "rule": result.rule}
     model = result.model
     if success:
-        from graspgmm.evaluation import choose_sigma, success_scores
+        from graspgmm.evaluation import choose_k_and_sigma, success_scores
 
         run = {
             "queries": opts.success_queries,
@@ -626,7 +626,7 @@ def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
             scores = success_scores(result, data, sigma=opts.sigma, **run)
             k = choose_k(result.sweep, "scores", scores=scores)
             if opts.sigma is None:
-                sigma, sigma_scores = choose_sigma(result, data, k, **run)
+                k, sigma, sigma_scores = choose_k_and_sigma(result, data, scores, **run)
         model = result.model_for(k, rule="success")
         if opts.landing_queries:
             from graspgmm.evaluation import LANDING_SEED, prune_by_landing
@@ -646,6 +646,7 @@ def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
         if opts.landing_queries:
             info["landing"] = landing["rounds"]
         if opts.sigma is None:
+            info["k_sigma"] = result.base_metadata["k_sigma"]
             info["sigma"] = float(sigma)
             info["sigma_scores"] = {f"{s:g}": float(v) for s, v in sorted(sigma_scores.items())}
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -873,8 +874,9 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         "success_queries": opts.success_queries if opts.components == "success" else None,
         "sigma": opts.sigma if opts.components == "success" else None,
         # 2: the success rule validates components and chooses sigma; 3: and prunes them by
-        # their planned grasps' landings (the fit is redone).
-        "success_rule": 3 if opts.components == "success" else None,
+        # their planned grasps' landings; 4: and chooses K and sigma together among the
+        # best K (the fit is redone).
+        "success_rule": 4 if opts.components == "success" else None,
         "landing_queries": opts.landing_queries if opts.components == "success" else None,
         "k_range": list(opts.k_range),
         "k_step": opts.k_step,
