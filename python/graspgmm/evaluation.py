@@ -1748,7 +1748,7 @@ def choose_k_and_sigma(
     at σ = 1 (``scores``, from :func:`success_scores`), then the pair with the highest success.
 
     K alone is scored at σ = 1, and a smaller σ helps models of many components more than
-    models of few: on the built-in airplane (13 Dec) K = 10 (3 components kept) scored best at
+    models of few: on the built-in airplane (17 Dec) K = 10 (3 components kept) scored best at
     σ = 1 (87.5% against 83% at K = 100 and 140), reached only 94% at σ = 0.5, and the planner
     then leaned on the geometry check's fallback for 60% of its queries. Ties keep the better
     K at σ = 1. The winner's σ is the model's (``planner_sigma``, ``sigma_success``); metadata
