@@ -1728,13 +1728,20 @@ def choose_sigma(
         ]
         for s in sigmas
     }
+    return _record_sigma(fit_result, scores), scores
+
+
+def _record_sigma(fit_result, scores: dict) -> float:
+    """The best σ of ``scores`` (ties: the larger), recorded as the model's ``planner_sigma``
+    with ``sigma_success``."""
+    sigmas = sorted(scores, reverse=True)
     best = max(sigmas, key=lambda s: (scores[s], s))
     fit_result.base_metadata["planner_sigma"] = best
     fit_result.base_metadata["sigma_success"] = {
         "sigmas": sigmas,
         "success": [float(scores[s]) for s in sigmas],
     }
-    return best, scores
+    return best
 
 
 #: K candidates (the best by success at σ = 1) whose σ is chosen before K is final.
@@ -1773,12 +1780,7 @@ def choose_k_and_sigma(
         tried.append((kk, sc))
     # max() keeps the first of equal pairs: the better K at σ = 1, then the larger σ.
     k, sc = max(tried, key=lambda t: max(t[1].values()))
-    sigma = max(sc, key=lambda sg: (sc[sg], sg))
-    fit_result.base_metadata["planner_sigma"] = sigma
-    fit_result.base_metadata["sigma_success"] = {
-        "sigmas": sorted(sc, reverse=True),
-        "success": [float(sc[sg]) for sg in sorted(sc, reverse=True)],
-    }
+    sigma = _record_sigma(fit_result, sc)  # the last choose_sigma recorded another K's
     fit_result.base_metadata["k_sigma"] = [
         {
             "k": int(kk),
@@ -1825,9 +1827,8 @@ def fit_model_by_success(
 
     if fit_result.sweep is None:
         raise EvaluationError("choosing K by success needs a sweep, not an explicit K")
-    for key in ("planner_sigma", "sigma_success"):
+    for key in ("planner_sigma", "sigma_success", "k_sigma"):
         fit_result.base_metadata.pop(key, None)
-    fit_result.base_metadata.pop("k_sigma", None)
     scores = success_scores(fit_result, dataset_path, **kwargs)
     k = choose_k(fit_result.sweep, "scores", scores=scores)
     if sigmas is not None:
