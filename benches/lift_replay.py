@@ -475,13 +475,28 @@ class ReplayLift(ev.LiftTest):
         return ok
 
 
-def replay(data: Path, grasps: int, variants: list[dict]) -> list[dict]:
-    """One summary per variant (the per-grasp lines are printed as they come)."""
+def epsilon_quarters(ds: GraspDataset, grasps: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """``grasps`` indices drawn at random from the lowest and then the highest quarter of ε."""
+    order = np.argsort(ds.epsilon)
+    q = len(order) // 4
+    rng = np.random.default_rng(seed)
+    low = rng.choice(order[:q], grasps, replace=False)
+    return {"lowest quarter": low, "highest quarter": rng.choice(order[-q:], grasps, replace=False)}
+
+
+def replay(data: Path, grasps: int, variants: list[dict], by_epsilon: bool = False) -> list[dict]:
+    """One summary per variant and grasp group (the per-grasp lines are printed as they come).
+
+    The group is ``grasps`` grasps spread evenly over the dataset, or with ``by_epsilon`` the
+    two groups of :func:`epsilon_quarters`."""
     ds = GraspDataset.load(data)
     spec = ev.ExecutorSpec.from_metadata(ds.metadata, ev.DEFAULT_MAX_PENETRATION)
-    idx = np.linspace(0, len(ds) - 1, grasps).astype(int)
+    if by_epsilon:
+        groups = epsilon_quarters(ds, grasps)
+    else:
+        groups = {"even": np.linspace(0, len(ds) - 1, grasps).astype(int)}
     summaries = []
-    for var in variants:
+    for (group, idx), var in ((g, v) for g in groups.items() for v in variants):
         ex = ev.Executor(spec)  # fresh: the variants change the hand's dynamics
         if var.get("evaluator"):  # graspgmm.evaluation.LiftTest, itself when no trial keys
             trial = {k: var[k] for k in TRIAL_KEYS if k in var}
@@ -551,6 +566,9 @@ def replay(data: Path, grasps: int, variants: list[dict]) -> list[dict]:
                 line["skipped"] = "fails the three criteria"
             print(json.dumps(line), flush=True)
         summaries.append({"variant": var, "held": held, "lift_tested": tried})
+        if by_epsilon:
+            eps = ds.epsilon[idx]
+            summaries[-1].update(group=group, epsilon=[float(eps.min()), float(eps.max())])
         print(json.dumps(summaries[-1]), flush=True)
         ex.scene.close()
     return summaries
@@ -561,8 +579,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("data", type=Path, help="a training set (.npz)")
     p.add_argument("--grasps", type=int, default=8, help="training grasps to replay")
     p.add_argument("--variants", type=json.loads, default=[{}], help="JSON list of settings")
+    p.add_argument(
+        "--epsilon-quarters",
+        action="store_true",
+        help="replay --grasps grasps drawn (seed 0) from the lowest and from the highest "
+        "quarter of epsilon instead of grasps spread over the dataset",
+    )
     args = p.parse_args(argv)
-    replay(args.data, args.grasps, args.variants)
+    replay(args.data, args.grasps, args.variants, args.epsilon_quarters)
     return 0
 
 
