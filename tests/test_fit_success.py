@@ -10,7 +10,9 @@ import graspgmm
 from graspgmm.cli import LANDING_QUERIES, SUCCESS_K_STEP, SUCCESS_QUERIES, build_parser, main
 from graspgmm.evaluation import (
     DEFAULT_LANDING_QUERIES,
+    EXEC_FIELDS,
     LANDING_SEED,
+    LIFT_SEED,
     SIGMA_GRID,
     SIGMA_K_CANDIDATES,
     SUCCESS_SEED,
@@ -22,6 +24,7 @@ from graspgmm.evaluation import (
     evaluate,
     planned_success,
     prune_by_landing,
+    prune_by_lift,
     subset_model,
     success_scores,
     validate_components,
@@ -292,3 +295,48 @@ def test_bad_inputs_to_the_landing_pruning(trained) -> None:
         subset_model(model, np.zeros(6, dtype=bool))
     with pytest.raises(EvaluationError, match="at least one"):
         subset_model(model, np.ones(5, dtype=bool))
+
+
+def test_components_whose_planned_grasps_drop_the_object_are_pruned(trained) -> None:
+    model_path, data, _ = trained
+    model = graspgmm.GmmModel.load(model_path)
+    kw = dict(model=model, dataset=data, queries=10, seed=LIFT_SEED)
+    plain, lifted = planned_success(**kw), planned_success(**kw, lift=True)
+    # The lift tests leave every other result of the run as it was.
+    for f in PLAN_FIELDS:
+        assert lifted["summary"][f] == plain["summary"][f], f
+    lift_col = list(EXEC_FIELDS).index("lift")
+    others = np.delete(np.arange(plain["per_query"]["plan"].shape[1]), lift_col)
+    np.testing.assert_array_equal(
+        lifted["per_query"]["plan"][:, others], plain["per_query"]["plan"][:, others]
+    )
+    assert np.isnan(plain["per_query"]["plan"][:, lift_col]).all()
+    assert plain["summary"]["lift_rate"] is None
+    plan = lifted["per_query"]["plan"]
+    held = plan[:, lift_col] > 0
+    assert not held[~(plan[:, :3] > 0).all(axis=1)].any()  # a failed grasp never holds
+    assert lifted["summary"]["lift_rate"] == held.mean()
+    comp = lifted["per_query"]["plan_component"]
+    landed = np.bincount(comp, minlength=6)
+    rate = np.bincount(comp, weights=held, minlength=6) / np.maximum(landed, 1)
+    expect = (landed >= 1) & (rate < 1.0)
+    assert 0 < expect.sum() < 6  # both verdicts occur on this data
+    pruned, record = prune_by_lift(model, data, 10, min_success=1.0, min_landings=1)
+    assert record["judge"] == "lift" and record["seed"] == LIFT_SEED
+    assert record["rounds"] == [
+        {
+            "components": 6,
+            "success": lifted["summary"]["success_rate"],
+            "dropped": np.flatnonzero(expect).tolist(),
+            "lift": lifted["summary"]["lift_rate"],
+        }
+    ]
+    assert pruned.n_components == 6 - expect.sum()
+    np.testing.assert_allclose(pruned.means, model.means[~expect])
+    assert pruned.metadata["components_lift"] == record
+    assert "components_lift" not in model.metadata
+    assert prune_by_lift(model, data, 0)[0].n_components == 6
+    with pytest.raises(EvaluationError, match="judge"):
+        prune_by_landing(model, data, queries=5, judge="weight")
+    with pytest.raises(EvaluationError, match="lift"):
+        prune_by_landing(model, data, queries=5, lift=True)

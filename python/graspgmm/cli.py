@@ -210,7 +210,10 @@ _FIT_EPILOG = """K rules (--components):
            held-out queries (seed --seed + 104729 + round) are planned and executed, and
            the components whose planned grasps succeed less than 80% of the time (with
            at least 3 of them) are dropped, for up to 3 rounds (metadata
-           components_landing)
+           components_landing); with --lift-prune-queries N, last, N more held-out
+           queries (seed --seed + 1299709) are planned and every grasp is lift-tested,
+           and the components whose grasps hold less than half the time (with at least
+           3 of them) are dropped (metadata components_lift)
   auto     largest K whose CV held-out log-likelihood is within one standard error of
            the best (no simulation)
   cv       K of the best CV held-out log-likelihood
@@ -264,6 +267,15 @@ def _fit_arguments(p: argparse.ArgumentParser) -> None:
         help="success rule: after K and sigma, plan N more held-out queries per round and "
         "drop the components whose planned grasps succeed less than 80%% of the time "
         f"(default {LANDING_QUERIES}; 0: off)",
+    )
+    p.add_argument(
+        "--lift-prune-queries",
+        type=_nonneg_int,
+        default=0,
+        metavar="N",
+        help="success rule: last, plan N more held-out queries, run the lift test on every "
+        "planned grasp and drop the components whose grasps hold less than half the time "
+        "(default 0: off; a lift test costs about 20 executions)",
     )
     p.add_argument(
         "--min-quality-quantile",
@@ -342,6 +354,7 @@ def _fit_by_success(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             validate=not args.keep_all_components,
             landing_queries=0 if args.keep_all_components else args.landing_queries,
+            lift_queries=0 if args.keep_all_components else args.lift_prune_queries,
         )
     t_success = time.perf_counter() - t0 - t_sweep
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -362,6 +375,14 @@ def _fit_by_success(args: argparse.Namespace) -> int:
         print("landing  components  success  dropped")
         for i, rd in enumerate(landing["rounds"]):
             print(f"  {i:<7d}{rd['components']:<12d}{rd['success']:7.1%}  {len(rd['dropped'])}")
+    lifted = model.metadata.get("components_lift")
+    if lifted:
+        print("lift     components  success  lift  dropped")
+        for i, rd in enumerate(lifted["rounds"]):
+            print(
+                f"  {i:<7d}{rd['components']:<12d}{rd['success']:7.1%}{rd['lift']:6.0%}  "
+                f"{len(rd['dropped'])}"
+            )
     print(
         f"K = {k} (success on {args.success_queries} queries, seed {seed}; auto would pick "
         f"{result.k}) on {len(ds)} grasps, {args.encoding}: sweep {t_sweep:.0f} s, success "

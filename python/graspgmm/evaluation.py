@@ -71,6 +71,7 @@ from graspgmm.argtypes import nonneg_int, positive_float, positive_int
 
 __all__ = [
     "EXEC_FIELDS",
+    "LIFT_SEED",
     "PAPER_TABLE_I",
     "PLANNED_OPTIONS",
     "SUCCESS_SEED",
@@ -1386,6 +1387,7 @@ PLANNED_OPTIONS = (
     "check_geometry",
     "max_attempts",
     "backoff_steps",
+    "lift",
 )
 
 
@@ -1405,6 +1407,7 @@ def planned_success(
     check_geometry: bool = True,
     max_attempts: int = 4,
     backoff_steps: int = 0,
+    lift: bool = False,
 ) -> dict:
     """The light evaluation: plan the queries and execute only the planner's nominal grasps.
 
@@ -1422,12 +1425,18 @@ def planned_success(
         As in :func:`evaluate`; ``queries`` defaults to 300.
     check_geometry, max_attempts, backoff_steps
         As in :func:`evaluate`.
+    lift : bool
+        Also run :class:`LiftTest` on every planned grasp that meets the three criteria
+        (the ``lift`` column of ``per_query["plan"]``: 1 held, 0 dropped or not a grasp;
+        summary ``lift_rate``). Off by default: on a concave object a lift test costs
+        about 20 executions.
 
     Returns
     -------
     dict
         ``summary`` (evaluate's planner fields: ``success_rate``, the per-criterion rates,
-        ``projected_rate``, ``quality_result_mean``, the check's fields, ``seconds``),
+        ``projected_rate``, ``quality_result_mean``, the check's fields, ``lift_rate`` (None
+        without ``lift``), ``seconds``),
         ``per_query`` (query and plan arrays, ``plan``: the executions, as in
         :func:`evaluate`) and ``spec``.
 
@@ -1453,6 +1462,7 @@ def planned_success(
         check_geometry=check_geometry,
         max_attempts=max_attempts,
         backoff_steps=backoff_steps,
+        lift=bool(lift),
     )[0]
 
 
@@ -1465,7 +1475,7 @@ def _planned_runs(
     (one worker pool, one progress bar); an execution depends only on its pose and joints,
     so each result equals a separate :func:`planned_success` call.
     """
-    check = opts["check_geometry"]
+    check, lift = opts["check_geometry"], opts.pop("lift", False)
     models = _with_geometry(models, ds.metadata, check)
     planners = [
         _make_planner(
@@ -1503,6 +1513,7 @@ def _planned_runs(
             if len(models) > 1
             else f"{spec.hand}/{ex.obj.name}",
             ex,
+            np.full(queries * len(models), bool(lift)),
         )
         t_exec = time.perf_counter() - t1
     finally:
@@ -1523,6 +1534,7 @@ def _planned_runs(
             queries=queries,
             **opts,
         )
+        summary["lift_rate"] = _rate(plan_nom[:, _COL["lift"]] > 0) if lift else None
         summary["seconds"] = {
             "queries": t_queries,
             "execution": t_exec / len(models),
@@ -1793,11 +1805,17 @@ def choose_k_and_sigma(
 
 
 def fit_model_by_success(
-    fit_result, dataset_path, sigmas=SIGMA_GRID, landing_queries: int = 0, **kwargs
+    fit_result,
+    dataset_path,
+    sigmas=SIGMA_GRID,
+    landing_queries: int = 0,
+    lift_queries: int = 0,
+    **kwargs,
 ) -> tuple:
     """Choose K of a sweep by :func:`success_scores`, then K and σ together among the best K by
     :func:`choose_k_and_sigma`, export that K's model and, with ``landing_queries``, prune it
-    by :func:`prune_by_landing`.
+    by :func:`prune_by_landing`; with ``lift_queries``, last prune it by the lift test
+    (:func:`prune_by_lift`).
 
     The model's metadata get ``k_rule = "success"`` and ``k_success``: the queries, the seed,
     the K evaluated, their success rates and the K the likelihood rule of the fit picked; and
@@ -1813,6 +1831,9 @@ def fit_model_by_success(
     landing_queries : int
         Queries per round of :func:`prune_by_landing` (seed :data:`LANDING_SEED` plus the
         seed offset of ``seed``); 0 (default) skips it.
+    lift_queries : int
+        Queries of :func:`prune_by_lift` (seed :data:`LIFT_SEED` plus the seed offset); 0
+        (default) skips it.
     **kwargs
         Passed to :func:`success_scores` (``ks``, ``validate`` and the options of
         :func:`planned_success`; K is scored at ``sigma``, by default 1).
@@ -1844,18 +1865,20 @@ def fit_model_by_success(
         "validated": bool(kwargs.get("validate", True)),
     }
     model = fit_result.model_for(k, rule="success")
+    opts = {
+        k_: v
+        for k_, v in kwargs.items()
+        if k_ in PLANNED_OPTIONS
+        and k_ not in ("queries", "seed", "lift")
+        and (k_ != "sigma" or sigmas is None)
+    }
+    offset = int(kwargs.get("seed", SUCCESS_SEED)) - SUCCESS_SEED
     if landing_queries:
-        opts = {
-            k_: v
-            for k_, v in kwargs.items()
-            if k_ in PLANNED_OPTIONS
-            and k_ not in ("queries", "seed")
-            and (k_ != "sigma" or sigmas is None)
-        }
-        offset = int(kwargs.get("seed", SUCCESS_SEED)) - SUCCESS_SEED
         model, _ = prune_by_landing(
             model, dataset_path, queries=landing_queries, seed=LANDING_SEED + offset, **opts
         )
+    if lift_queries:
+        model, _ = prune_by_lift(model, dataset_path, lift_queries, LIFT_SEED + offset, **opts)
     return k, scores, model
 
 
@@ -1868,6 +1891,29 @@ DEFAULT_LANDING_QUERIES = 2000
 DEFAULT_LANDING_MIN_SUCCESS = 0.8
 DEFAULT_LANDING_MIN_COUNT = 3
 DEFAULT_LANDING_ROUNDS = 3
+#: Seed of the queries whose lift tests prune components (``prune_by_landing(judge="lift")``):
+#: none of :data:`SUCCESS_SEED`, :data:`LANDING_SEED` and the evaluation's 0.
+LIFT_SEED = 1299709
+#: ``prune_by_landing(judge="lift")``'s defaults: the least share of a component's planned
+#: grasps that must hold in the lift test, and its rounds (each lift test costs about 20
+#: executions, so one round). Training grasps replayed hold 20-95% (docs/evaluation.md), so
+#: the bar is lower than the landing bar.
+DEFAULT_LIFT_MIN_HOLD = 0.5
+DEFAULT_LIFT_ROUNDS = 1
+#: What ``prune_by_landing`` judges a landing by: the metadata key of its record and the rule.
+_JUDGES = {
+    "success": (
+        "components_landing",
+        "components whose planned grasps on held-out queries succeed less often than "
+        "min_success (with at least min_landings of them) are dropped, round by round",
+    ),
+    "lift": (
+        "components_lift",
+        "components whose planned grasps on held-out queries hold in the lift test less often "
+        "than min_success (a grasp failing the three criteria does not hold; with at least "
+        "min_landings of them) are dropped, round by round",
+    ),
+}
 
 
 def subset_model(model, keep: np.ndarray, metadata: dict | None = None):
@@ -1919,6 +1965,7 @@ def prune_by_landing(
     rounds: int = DEFAULT_LANDING_ROUNDS,
     workers: int = 1,
     progress: bool = False,
+    judge: str = "success",
     **kwargs,
 ) -> tuple:
     """Drop the components whose planned grasps fail: the planner's own landings, judged.
@@ -1934,6 +1981,12 @@ def prune_by_landing(
     land elsewhere, so this repeats, with fresh queries, until nothing is dropped or for
     ``rounds`` rounds. All components are never dropped.
 
+    With ``judge="lift"`` a landing counts as good only when it also holds in
+    :class:`LiftTest` (``planned_success(lift=True)``): force closure says a grasp could
+    resist any wrench with unbounded finger forces, the lift test that the hand's bounded
+    torques hold the object. On the built-in airplane, whose thin parts many components
+    grasp, that is where the planner's grasps fall short (docs/results.md).
+
     Parameters
     ----------
     model : graspgmm.GmmModel
@@ -1944,15 +1997,18 @@ def prune_by_landing(
         As above; ``queries`` 0 returns the model unchanged.
     workers, progress
         As in :func:`evaluate`.
+    judge : {"success", "lift"}
+        What makes a landing good: the three criteria, or those and the lift test.
     **kwargs
         Other options of :func:`planned_success` (``sigma``, ``check_geometry``, ...).
 
     Returns
     -------
     model : graspgmm.GmmModel
-        The kept components, priors renormalized; metadata ``components_landing`` records
-        the rule and each round (``components``, ``success``, ``dropped`` as indices into
-        that round's model).
+        The kept components, priors renormalized; metadata ``components_landing`` (judge
+        ``"lift"``: ``components_lift``) records the rule and each round (``components``,
+        ``success``, ``dropped`` as indices into that round's model; with the lift judge also
+        ``lift``, the share of held grasps).
     record : dict
         That metadata entry.
 
@@ -1966,16 +2022,21 @@ def prune_by_landing(
             raise EvaluationError(f"{name} must be a non-negative integer, got {v!r}")
     if not (isinstance(min_success, int | float) and 0.0 <= min_success <= 1.0):
         raise EvaluationError(f"min_success must be in [0, 1], got {min_success!r}")
+    if judge not in _JUDGES:
+        raise EvaluationError(f"judge must be one of {', '.join(_JUDGES)}, got {judge!r}")
     unknown = sorted(set(kwargs) - set(PLANNED_OPTIONS))
-    if unknown or "queries" in kwargs or "seed" in kwargs:
-        raise EvaluationError(f"prune_by_landing: unknown option(s) {', '.join(unknown)}")
+    fixed = [k for k in ("queries", "seed", "lift") if k in kwargs]
+    if unknown or fixed:
+        raise EvaluationError(f"prune_by_landing: unknown option(s) {', '.join(unknown + fixed)}")
+    key, rule = _JUDGES[judge]
+    lift = judge == "lift"
     record = {
+        "judge": judge,
         "queries": int(queries),
         "seed": int(seed),
         "min_success": float(min_success),
         "min_landings": int(min_landings),
-        "rule": "components whose planned grasps on held-out queries succeed less often "
-        "than min_success (with at least min_landings of them) are dropped, round by round",
+        "rule": rule,
         "rounds": [],
     }
     for r in range(int(rounds) if queries else 0):
@@ -1986,30 +2047,42 @@ def prune_by_landing(
             seed=int(seed) + r,
             workers=workers,
             progress=progress,
+            lift=lift,
             **kwargs,
         )
         pq = run["per_query"]
         k = model.n_components
-        ok = _success(pq["plan"])
+        ok = pq["plan"][:, _COL["lift"]] > 0 if lift else _success(pq["plan"])
         landed = np.bincount(pq["plan_component"], minlength=k)
         good = np.bincount(pq["plan_component"], weights=ok, minlength=k)
         # success < min_success  <=>  good < min_success * landed (no division by zero)
         bad = (landed >= min_landings) & (good < min_success * landed)
         if bad.all():
             bad[:] = False
-        record["rounds"].append(
-            {
-                "components": int(k),
-                "success": float(run["summary"]["success_rate"]),
-                "dropped": np.flatnonzero(bad).tolist(),
-            }
-        )
+        rd = {
+            "components": int(k),
+            "success": float(run["summary"]["success_rate"]),
+            "dropped": np.flatnonzero(bad).tolist(),
+        }
+        if lift:
+            rd["lift"] = float(run["summary"]["lift_rate"])
+        record["rounds"].append(rd)
         if not bad.any():
             break
         model = subset_model(model, ~bad)
     md = dict(model.metadata)
-    md["components_landing"] = record
+    md[key] = record
     return subset_model(model, np.ones(model.n_components, dtype=bool), md), record
+
+
+def prune_by_lift(model, dataset_path, queries: int, seed: int = LIFT_SEED, **kwargs) -> tuple:
+    """``prune_by_landing(judge="lift")`` with the lift defaults (:data:`DEFAULT_LIFT_MIN_HOLD`,
+    :data:`DEFAULT_LIFT_ROUNDS`); ``kwargs`` as there."""
+    kwargs.setdefault("min_success", DEFAULT_LIFT_MIN_HOLD)
+    kwargs.setdefault("rounds", DEFAULT_LIFT_ROUNDS)
+    return prune_by_landing(
+        model, dataset_path, queries=int(queries), seed=int(seed), judge="lift", **kwargs
+    )
 
 
 # ---------------------------------------------------------------- report

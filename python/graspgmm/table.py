@@ -108,6 +108,8 @@ DEFAULT_SUCCESS_QUERIES = 300
 #: Queries per round of the landing pruning (:func:`graspgmm.evaluation.prune_by_landing`).
 DEFAULT_LANDING_QUERIES = 2000
 DEFAULT_LIFT_QUERIES = 100
+#: Queries of the lift pruning (:func:`graspgmm.evaluation.prune_by_lift`); 0: off.
+DEFAULT_LIFT_PRUNE_QUERIES = 0
 #: The sweep of ``graspgmm fit``'s success rule (``graspgmm.cli.SUCCESS_K_RANGE``).
 DEFAULT_K_RANGE = (10, 160)
 DEFAULT_K_STEP = 10
@@ -294,6 +296,9 @@ class TableOptions:
     landing_queries : int
         With ``components="success"``: queries per round of
         :func:`graspgmm.evaluation.prune_by_landing` at the chosen K and σ; 0 skips it.
+    lift_prune_queries : int
+        With ``components="success"``: queries of :func:`graspgmm.evaluation.prune_by_lift`
+        after the landing pruning; 0 (default) skips it.
     k_range, k_step : (int, int), int
         The sweep of the K choice.
     encoding : str
@@ -323,6 +328,7 @@ class TableOptions:
     components: str = "success"
     success_queries: int = DEFAULT_SUCCESS_QUERIES
     landing_queries: int = DEFAULT_LANDING_QUERIES
+    lift_prune_queries: int = DEFAULT_LIFT_PRUNE_QUERIES
     k_range: tuple[int, int] = DEFAULT_K_RANGE
     k_step: int = DEFAULT_K_STEP
     encoding: str = "rot6"
@@ -640,11 +646,25 @@ def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
                     workers=opts.workers,
                     **({} if opts.sigma is None else {"sigma": opts.sigma}),
                 )
+        if opts.lift_prune_queries:
+            from graspgmm.evaluation import LIFT_SEED, prune_by_lift
+
+            with _quiet_stdout():
+                model, lifted = prune_by_lift(
+                    model,
+                    data,
+                    opts.lift_prune_queries,
+                    LIFT_SEED + opts.seed,
+                    workers=opts.workers,
+                    **({} if opts.sigma is None else {"sigma": opts.sigma}),
+                )
         info = {"k": int(k), "rule": "success", "k_auto": int(result.k)}
         info["scores"] = {str(kk): float(v) for kk, v in sorted(scores.items())}
         info["components_kept"] = int(model.n_components)
         if opts.landing_queries:
             info["landing"] = landing["rounds"]
+        if opts.lift_prune_queries:
+            info["lift_pruning"] = lifted["rounds"]
         if opts.sigma is None:
             info["k_sigma"] = result.base_metadata["k_sigma"]
             info["sigma"] = float(sigma)
@@ -878,6 +898,12 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         # best K (the fit is redone).
         "success_rule": 4 if opts.components == "success" else None,
         "landing_queries": opts.landing_queries if opts.components == "success" else None,
+        # Only when on, so that the manifests of fits without it stay valid.
+        **(
+            {"lift_prune_queries": opts.lift_prune_queries}
+            if opts.components == "success" and opts.lift_prune_queries
+            else {}
+        ),
         "k_range": list(opts.k_range),
         "k_step": opts.k_step,
         "encoding": opts.encoding,
@@ -1185,6 +1211,7 @@ def command_line(rows: Sequence[Row], opts: TableOptions) -> str:
         "components": "--components",
         "success_queries": "--success-queries",
         "landing_queries": "--landing-queries",
+        "lift_prune_queries": "--lift-prune-queries",
         "k_step": "--k-step",
         "encoding": "--encoding",
         "seed": "--seed",
@@ -1328,6 +1355,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         f"default {DEFAULT_LANDING_QUERIES}, 0: off)",
     )
     p.add_argument(
+        "--lift-prune-queries",
+        type=nonneg_int,
+        default=DEFAULT_LIFT_PRUNE_QUERIES,
+        metavar="N",
+        help="with --components success: after the landing pruning, lift-test the planned "
+        "grasps of N more held-out queries and drop the components whose grasps hold less "
+        "than half the time (default 0: off)",
+    )
+    p.add_argument(
         "--k-range",
         type=_k_range,
         default=DEFAULT_K_RANGE,
@@ -1421,6 +1457,7 @@ def options_from_args(args: argparse.Namespace) -> TableOptions:
         components=args.components,
         success_queries=args.success_queries,
         landing_queries=args.landing_queries,
+        lift_prune_queries=args.lift_prune_queries,
         k_range=tuple(args.k_range),
         k_step=args.k_step,
         encoding=args.encoding,
