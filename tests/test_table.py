@@ -288,3 +288,32 @@ def test_rerun_forces_a_step_and_the_steps_after_it(tmp_path, monkeypatch, capsy
     with pytest.raises(SystemExit):
         parser.parse_args(["table", "--help"])
     assert "--rerun STEP" in capsys.readouterr().out
+
+
+def test_lift_pruning_is_a_fit_input_only_when_on(tmp_path, monkeypatch):
+    # The steps' work is faked: this tests which manifests the option invalidates.
+    monkeypatch.setattr(table, "_generate", lambda row, s, n, out, o: [out.write_bytes(b"d")])
+    seen = []
+
+    def fake_fit(data, out, opts):
+        seen.append(opts.lift_prune_queries)
+        out.write_text(json.dumps({"pruned by": opts.lift_prune_queries}))
+        return {"k": 2, "rule": "explicit"}
+
+    monkeypatch.setattr(table, "_fit", fake_fit)
+    monkeypatch.setattr(table, "_evaluate", lambda m, d, out, o, c: table._write_json(out, {}))
+    monkeypatch.setattr(table, "_evaluate_supports_check", lambda: True)
+    rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
+    table.build_table(tmp_path, rows, opts)
+    manifest = tmp_path / "state" / f"{ROW}.fit.json"
+    assert "lift_prune_queries" not in json.loads(manifest.read_text())["inputs"]
+    opts.lift_prune_queries = 40
+    res = table.build_table(tmp_path, rows, opts)
+    assert [log.status for log in res[0].logs] == ["skipped", "redone", "redone", "redone"]
+    assert json.loads(manifest.read_text())["inputs"]["lift_prune_queries"] == 40
+    assert seen == [0, 40]
+    assert "--lift-prune-queries 40" in table.command_line(rows, opts)
+    args = cli.build_parser().parse_args(["table", "--lift-prune-queries", "40"])
+    assert table.options_from_args(args).lift_prune_queries == 40
+    args = cli.build_parser().parse_args(["fit", "d.npz", "--out", "m.json"])
+    assert args.lift_prune_queries == 0
