@@ -16,7 +16,7 @@ ROW = "barrett_cylinder"
 TINY = [
     "--rows", ROW, "--candidates", "200", "--queries", "20", "--components", "success",
     "--k-range", "2:3", "--k-step", "1", "--success-queries", "10", "--lift-queries", "0",
-    "--landing-queries", "20", "--workers", "1", "--no-progress",
+    "--landing-queries", "20", "--lift-prune-queries", "10", "--workers", "1", "--no-progress",
 ]  # fmt: skip
 
 
@@ -27,6 +27,7 @@ def _opts(graspit_dir: Path) -> table.TableOptions:
         components="success",
         success_queries=10,
         landing_queries=20,
+        lift_prune_queries=10,
         k_range=(2, 3),
         k_step=1,
         lift_queries=0,
@@ -97,6 +98,12 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
     model = json.loads((out / "models" / f"{ROW}.json").read_text())
     rounds = model["metadata"]["components_landing"]["rounds"]
     assert fit["fit"]["landing"] == rounds and rounds[0]["components"] >= summary["components"]
+    lifted = model["metadata"]["components_lift"]
+    assert fit["inputs"]["lift_prune_queries"] == 10 and lifted["queries"] == 10
+    assert fit["fit"]["lift_pruning"] == lifted["rounds"]
+    assert lifted["rounds"][0]["components"] == summary["components"] + len(
+        lifted["rounds"][0]["dropped"]
+    )
 
     md = (out / "results.md").read_text()
     first, extra = _md_tables(md)[:2]
@@ -304,14 +311,22 @@ def test_lift_pruning_is_a_fit_input_only_when_on(tmp_path, monkeypatch):
     monkeypatch.setattr(table, "_evaluate", lambda m, d, out, o, c: table._write_json(out, {}))
     monkeypatch.setattr(table, "_evaluate_supports_check", lambda: True)
     rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
+    opts.lift_prune_queries = 0
     table.build_table(tmp_path, rows, opts)
     manifest = tmp_path / "state" / f"{ROW}.fit.json"
     assert "lift_prune_queries" not in json.loads(manifest.read_text())["inputs"]
-    opts.lift_prune_queries = 40
-    res = table.build_table(tmp_path, rows, opts)
-    assert [log.status for log in res[0].logs] == ["skipped", "redone", "redone", "redone"]
-    assert json.loads(manifest.read_text())["inputs"]["lift_prune_queries"] == 40
-    assert seen == [0, 40]
+    redone = ["skipped", "redone", "redone", "redone"]
+    for n, default in ((40, 40), (None, table.DEFAULT_LIFT_PRUNE_QUERIES["barrett"])):
+        opts.lift_prune_queries = n
+        res = table.build_table(tmp_path, rows, opts)
+        assert [log.status for log in res[0].logs] == redone
+        assert json.loads(manifest.read_text())["inputs"]["lift_prune_queries"] == default
+    assert seen == [0, 40, 600]
+    icub = table.resolve_rows("icub_cylinder")[0]
+    assert opts.lift_prune_for(icub) == 0 and opts.lift_prune_for(rows[0]) == 600
+    opts.components = "auto"
+    assert opts.lift_prune_for(rows[0]) == 0
+    opts.components, opts.lift_prune_queries = "success", 40
     assert "--lift-prune-queries 40" in table.command_line(rows, opts)
     args = cli.build_parser().parse_args(["table", "--lift-prune-queries", "40"])
     assert table.options_from_args(args).lift_prune_queries == 40

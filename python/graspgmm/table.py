@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import hashlib
 import inspect
 import json
@@ -108,8 +109,10 @@ DEFAULT_SUCCESS_QUERIES = 300
 #: Queries per round of the landing pruning (:func:`graspgmm.evaluation.prune_by_landing`).
 DEFAULT_LANDING_QUERIES = 2000
 DEFAULT_LIFT_QUERIES = 100
-#: Queries of the lift pruning (:func:`graspgmm.evaluation.prune_by_lift`); 0: off.
-DEFAULT_LIFT_PRUNE_QUERIES = 0
+#: Queries of the lift pruning (:func:`graspgmm.evaluation.prune_by_lift`) per hand, when
+#: ``--lift-prune-queries`` is not given. The iCub's lift test takes about 15 s (30 times the
+#: Barrett's per simulated step), so 600 of them would add 2.5 h to its row: off there.
+DEFAULT_LIFT_PRUNE_QUERIES = {"barrett": 600, "icub": 0}
 #: The sweep of ``graspgmm fit``'s success rule (``graspgmm.cli.SUCCESS_K_RANGE``).
 DEFAULT_K_RANGE = (10, 160)
 DEFAULT_K_STEP = 10
@@ -296,9 +299,10 @@ class TableOptions:
     landing_queries : int
         With ``components="success"``: queries per round of
         :func:`graspgmm.evaluation.prune_by_landing` at the chosen K and σ; 0 skips it.
-    lift_prune_queries : int
+    lift_prune_queries : int or None
         With ``components="success"``: queries of :func:`graspgmm.evaluation.prune_by_lift`
-        after the landing pruning; 0 (default) skips it.
+        after the landing pruning; 0 skips it; None (default): the hand's
+        :data:`DEFAULT_LIFT_PRUNE_QUERIES` (:meth:`lift_prune_for`).
     k_range, k_step : (int, int), int
         The sweep of the K choice.
     encoding : str
@@ -328,7 +332,7 @@ class TableOptions:
     components: str = "success"
     success_queries: int = DEFAULT_SUCCESS_QUERIES
     landing_queries: int = DEFAULT_LANDING_QUERIES
-    lift_prune_queries: int = DEFAULT_LIFT_PRUNE_QUERIES
+    lift_prune_queries: int | None = None
     k_range: tuple[int, int] = DEFAULT_K_RANGE
     k_step: int = DEFAULT_K_STEP
     encoding: str = "rot6"
@@ -340,6 +344,14 @@ class TableOptions:
     progress: bool = True
     report_only: bool = False
     rerun: tuple[str, ...] = ()
+
+    def lift_prune_for(self, row: Row) -> int:
+        """Queries of the lift pruning in ``row``'s fit (0: none)."""
+        if self.components != "success":
+            return 0
+        if self.lift_prune_queries is not None:
+            return int(self.lift_prune_queries)
+        return DEFAULT_LIFT_PRUNE_QUERIES.get(row.hand, 0)
 
     def forced(self, step: str) -> bool:
         """Whether ``--rerun`` forces ``step`` (it or an earlier step was named)."""
@@ -888,6 +900,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
             pending.unlink(missing_ok=True)
             log(res, StepLog(row.name, "generate", status, step.record["seconds"], step.why))
 
+    lift_prune = opts.lift_prune_for(row)
     fit_inputs = {
         "dataset_sha256": _sha256_file(data),
         "components": opts.components,
@@ -899,11 +912,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         "success_rule": 4 if opts.components == "success" else None,
         "landing_queries": opts.landing_queries if opts.components == "success" else None,
         # Only when on, so that the manifests of fits without it stay valid.
-        **(
-            {"lift_prune_queries": opts.lift_prune_queries}
-            if opts.components == "success" and opts.lift_prune_queries
-            else {}
-        ),
+        **({"lift_prune_queries": lift_prune} if lift_prune else {}),
         "k_range": list(opts.k_range),
         "k_step": opts.k_step,
         "encoding": opts.encoding,
@@ -918,7 +927,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         _require_run(opts, step)
         status = "redone" if step.why and step.why != "no manifest" else "ran"
         t0 = time.perf_counter()
-        info = _fit(data, model, opts)
+        info = _fit(data, model, dataclasses.replace(opts, lift_prune_queries=lift_prune))
         step.done(time.perf_counter() - t0, {"fit": info})
         log(res, StepLog(row.name, "fit", status, step.record["seconds"], step.why))
     fit_info = step.record.get("fit", {})
@@ -1357,11 +1366,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--lift-prune-queries",
         type=nonneg_int,
-        default=DEFAULT_LIFT_PRUNE_QUERIES,
+        default=None,
         metavar="N",
         help="with --components success: after the landing pruning, lift-test the planned "
         "grasps of N more held-out queries and drop the components whose grasps hold less "
-        "than half the time (default 0: off)",
+        "than half the time (default: {} on the Barrett rows, off on the iCub rows, whose "
+        "lift test is 30 times slower; 0: off)".format(DEFAULT_LIFT_PRUNE_QUERIES["barrett"]),
     )
     p.add_argument(
         "--k-range",
