@@ -136,7 +136,7 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     _, data, _ = trained
     out = tmp_path / "m.json"
     argv = ["fit", str(data), "--out", str(out), "--k-range", "2:14", "--success-queries", "8"]
-    argv += ["--landing-queries", "12"]
+    argv += ["--landing-queries", "12", "--lift-prune-queries", "6"]
     assert main([*argv, "--no-progress"]) == 0
     model = graspgmm.GmmModel.load(out)
     md = model.metadata
@@ -160,6 +160,10 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     assert landing["queries"] == 12 and landing["seed"] == LANDING_SEED
     assert landing["rounds"][0]["components"] == kept
     dropped = sum(len(r["dropped"]) for r in landing["rounds"])
+    lifted = md["components_lift"]
+    assert lifted["queries"] == 6 and lifted["seed"] == LIFT_SEED
+    assert lifted["judge"] == "lift" and lifted["rounds"][0]["components"] == kept - dropped
+    dropped += len(lifted["rounds"][0]["dropped"])
     assert model.n_components == kept - dropped <= fitted
     # sigma by success at that K, carried by the model and used by its planner by default.
     sigma = md["planner_sigma"]
@@ -171,7 +175,7 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     assert graspgmm.Planner(model, sigma=1.0).sigma == 1.0
     printed = capsys.readouterr().out
     assert "pybullet" not in printed  # PyBullet's banner goes to stderr
-    assert "sigma  success" in printed
+    assert "sigma  success" in printed and "lift     components" in printed
     rows = [r.split() for r in printed.splitlines() if r[:1].isdigit()]
     assert [int(r[0]) for r in rows] == ks
     chosen = next(r for r in rows if "<-" in r)

@@ -331,4 +331,4 @@ def test_lift_pruning_is_a_fit_input_only_when_on(tmp_path, monkeypatch):
     args = cli.build_parser().parse_args(["table", "--lift-prune-queries", "40"])
     assert table.options_from_args(args).lift_prune_queries == 40
     args = cli.build_parser().parse_args(["fit", "d.npz", "--out", "m.json"])
-    assert args.lift_prune_queries == 0
+    assert args.lift_prune_queries is None  # the hand's default, as in the table

@@ -210,10 +210,11 @@ _FIT_EPILOG = """K rules (--components):
            held-out queries (seed --seed + 104729 + round) are planned and executed, and
            the components whose planned grasps succeed less than 80% of the time (with
            at least 3 of them) are dropped, for up to 3 rounds (metadata
-           components_landing); with --lift-prune-queries N, last, N more held-out
-           queries (seed --seed + 1299709) are planned and every grasp is lift-tested,
-           and the components whose grasps hold less than half the time (with at least
-           3 of them) are dropped (metadata components_lift)
+           components_landing); last, --lift-prune-queries more held-out queries
+           (seed --seed + 1299709; default 600 for the Barrett hand, 0 for the iCub,
+           whose lift test is 7 times slower) are planned and every grasp is
+           lift-tested, and the components whose grasps hold less than half the time
+           (with at least 3 of them) are dropped (metadata components_lift)
   auto     largest K whose CV held-out log-likelihood is within one standard error of
            the best (no simulation)
   cv       K of the best CV held-out log-likelihood
@@ -271,11 +272,12 @@ def _fit_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--lift-prune-queries",
         type=_nonneg_int,
-        default=0,
+        default=None,
         metavar="N",
         help="success rule: last, plan N more held-out queries, run the lift test on every "
         "planned grasp and drop the components whose grasps hold less than half the time "
-        "(default 0: off; a lift test costs about 20 executions)",
+        "(default: 600 for the Barrett hand, 0 (off) for the iCub; a lift test costs about "
+        "20 executions)",
     )
     p.add_argument(
         "--min-quality-quantile",
@@ -337,10 +339,14 @@ def _fit_by_success(args: argparse.Namespace) -> int:
 
     from graspgmm.evaluation import SUCCESS_SEED, fit_model_by_success, stdout_to_stderr
     from graspgmm.fitting import fit_from_args, plot_slice, plot_sweep
+    from graspgmm.table import DEFAULT_LIFT_PRUNE_QUERIES
 
     t0 = time.perf_counter()
     ds, result = fit_from_args(args, components="auto")
     t_sweep = time.perf_counter() - t0
+    lift_prune = args.lift_prune_queries
+    if lift_prune is None:
+        lift_prune = DEFAULT_LIFT_PRUNE_QUERIES.get(str(ds.metadata.get("hand")), 0)
     # Another seed than `graspgmm evaluate`'s default (0), so that K is not chosen on its
     # queries.
     seed = args.seed + SUCCESS_SEED
@@ -354,7 +360,7 @@ def _fit_by_success(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             validate=not args.keep_all_components,
             landing_queries=0 if args.keep_all_components else args.landing_queries,
-            lift_queries=0 if args.keep_all_components else args.lift_prune_queries,
+            lift_queries=0 if args.keep_all_components else lift_prune,
         )
     t_success = time.perf_counter() - t0 - t_sweep
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

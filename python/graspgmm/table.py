@@ -110,8 +110,8 @@ DEFAULT_SUCCESS_QUERIES = 300
 DEFAULT_LANDING_QUERIES = 2000
 DEFAULT_LIFT_QUERIES = 100
 #: Queries of the lift pruning (:func:`graspgmm.evaluation.prune_by_lift`) per hand, when
-#: ``--lift-prune-queries`` is not given. The iCub's lift test takes about 15 s (30 times the
-#: Barrett's per simulated step), so 600 of them would add 2.5 h to its row: off there.
+#: ``--lift-prune-queries`` is not given. The iCub's lift test takes about 15 s (7 times the
+#: Barrett's 2.3 s on the airplane, per simulated step), so 600 would add 2.5 h: off there.
 DEFAULT_LIFT_PRUNE_QUERIES = {"barrett": 600, "icub": 0}
 #: The sweep of ``graspgmm fit``'s success rule (``graspgmm.cli.SUCCESS_K_RANGE``).
 DEFAULT_K_RANGE = (10, 160)
@@ -1371,7 +1371,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="with --components success: after the landing pruning, lift-test the planned "
         "grasps of N more held-out queries and drop the components whose grasps hold less "
         "than half the time (default: {} on the Barrett rows, off on the iCub rows, whose "
-        "lift test is 30 times slower; 0: off)".format(DEFAULT_LIFT_PRUNE_QUERIES["barrett"]),
+        "lift test is 7 times slower; 0: off)".format(DEFAULT_LIFT_PRUNE_QUERIES["barrett"]),
     )
     p.add_argument(
         "--k-range",
