@@ -613,7 +613,7 @@ def _generate(row: Row, source: str, size: int, out: Path, opts: TableOptions):
 
 def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
     from graspgmm.dataset import GraspDataset
-    from graspgmm.fitting import choose_k, fit_dataset
+    from graspgmm.fitting import fit_dataset
 
     ds = GraspDataset.load(data)
     if len(ds) == 0:
@@ -633,54 +633,36 @@ def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
     info: dict = {"k": int(result.k), "rule": result.rule}
     model = result.model
     if success:
-        from graspgmm.evaluation import choose_k_and_sigma, success_scores
+        from graspgmm.evaluation import SIGMA_GRID, fit_model_by_success
 
-        run = {
-            "queries": opts.success_queries,
-            "seed": opts.seed + SUCCESS_SEED_OFFSET,
-            "workers": opts.workers,
-        }
+        # The same pipeline as `graspgmm fit`: K by success, K and sigma together, the
+        # landing pruning, the lift pruning.
         with _quiet_stdout():
-            scores = success_scores(result, data, sigma=opts.sigma, **run)
-            k = choose_k(result.sweep, "scores", scores=scores)
-            if opts.sigma is None:
-                k, sigma, sigma_scores = choose_k_and_sigma(result, data, scores, **run)
-        model = result.model_for(k, rule="success")
-        if opts.landing_queries:
-            from graspgmm.evaluation import LANDING_SEED, prune_by_landing
-
-            with _quiet_stdout():
-                model, landing = prune_by_landing(
-                    model,
-                    data,
-                    queries=opts.landing_queries,
-                    seed=LANDING_SEED + opts.seed,
-                    workers=opts.workers,
-                    **({} if opts.sigma is None else {"sigma": opts.sigma}),
-                )
-        if opts.lift_prune_queries:
-            from graspgmm.evaluation import LIFT_SEED, prune_by_lift
-
-            with _quiet_stdout():
-                model, lifted = prune_by_lift(
-                    model,
-                    data,
-                    opts.lift_prune_queries,
-                    LIFT_SEED + opts.seed,
-                    workers=opts.workers,
-                    **({} if opts.sigma is None else {"sigma": opts.sigma}),
-                )
+            k, scores, model = fit_model_by_success(
+                result,
+                data,
+                sigmas=SIGMA_GRID if opts.sigma is None else None,
+                landing_queries=opts.landing_queries,
+                lift_queries=opts.lift_prune_queries,
+                queries=opts.success_queries,
+                seed=opts.seed + SUCCESS_SEED_OFFSET,
+                workers=opts.workers,
+                sigma=opts.sigma,
+            )
+        md = model.metadata
         info = {"k": int(k), "rule": "success", "k_auto": int(result.k)}
         info["scores"] = {str(kk): float(v) for kk, v in sorted(scores.items())}
         info["components_kept"] = int(model.n_components)
         if opts.landing_queries:
-            info["landing"] = landing["rounds"]
+            info["landing"] = md["components_landing"]["rounds"]
         if opts.lift_prune_queries:
-            info["lift_pruning"] = lifted["rounds"]
+            info["lift_pruning"] = md["components_lift"]["rounds"]
         if opts.sigma is None:
+            ss = md["sigma_success"]
             info["k_sigma"] = result.base_metadata["k_sigma"]
-            info["sigma"] = float(sigma)
-            info["sigma_scores"] = {f"{s:g}": float(v) for s, v in sorted(sigma_scores.items())}
+            info["sigma"] = float(md["planner_sigma"])
+            pairs = sorted(zip(ss["sigmas"], ss["success"], strict=True))
+            info["sigma_scores"] = {f"{sg:g}": float(v) for sg, v in pairs}
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.stem}.{os.getpid()}.tmp.json")
     model.save(tmp)
