@@ -323,7 +323,7 @@ def test_lift_pruning_is_a_fit_input_only_when_on(tmp_path, monkeypatch):
         assert json.loads(manifest.read_text())["inputs"]["lift_prune_queries"] == default
     assert seen == [0, 40, 600]
     icub = table.resolve_rows("icub_cylinder")[0]
-    assert opts.lift_prune_for(icub) == 0 and opts.lift_prune_for(rows[0]) == 600
+    assert opts.lift_prune_for(icub) == 200 and opts.lift_prune_for(rows[0]) == 600
     opts.components = "auto"
     assert opts.lift_prune_for(rows[0]) == 0
     opts.components, opts.lift_prune_queries = "success", 40

@@ -211,8 +211,8 @@ _FIT_EPILOG = """K rules (--components):
            the components whose planned grasps succeed less than 80% of the time (with
            at least 3 of them) are dropped, for up to 3 rounds (metadata
            components_landing); last, --lift-prune-queries more held-out queries
-           (seed --seed + 1299709; default 600 for the Barrett hand, 0 for the iCub,
-           whose lift test is 7 times slower) are planned and every grasp is
+           (seed --seed + 1299709; default 600 for the Barrett hand, 200 for the iCub,
+           whose lift test is 3-4 times slower) are planned and every grasp is
            lift-tested, and the components whose grasps hold less than half the time
            (with at least 3 of them) are dropped (metadata components_lift)
   auto     largest K whose CV held-out log-likelihood is within one standard error of

@@ -110,9 +110,10 @@ DEFAULT_SUCCESS_QUERIES = 300
 DEFAULT_LANDING_QUERIES = 2000
 DEFAULT_LIFT_QUERIES = 100
 #: Queries of the lift pruning (:func:`graspgmm.evaluation.prune_by_lift`) per hand, when
-#: ``--lift-prune-queries`` is not given. The iCub's lift test takes about 15 s (7 times the
-#: Barrett's 2.3 s on the airplane, per simulated step), so 600 would add 2.5 h: off there.
-DEFAULT_LIFT_PRUNE_QUERIES = {"barrett": 600, "icub": 0}
+#: ``--lift-prune-queries`` is not given. An iCub lift test takes 6-10 s against 2.3 s for the
+#: Barrett hand (the iCub's link hulls, per simulated step); 200 of them added 16-33 min to the
+#: 17 Dec iCub fits and took the cylinder's lift from 88 to 94% (docs/results.md).
+DEFAULT_LIFT_PRUNE_QUERIES = {"barrett": 600, "icub": 200}
 #: The sweep of ``graspgmm fit``'s success rule (``graspgmm.cli.SUCCESS_K_RANGE``).
 DEFAULT_K_RANGE = (10, 160)
 DEFAULT_K_STEP = 10
@@ -1352,8 +1353,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="with --components success: after the landing pruning, lift-test the planned "
         "grasps of N more held-out queries and drop the components whose grasps hold less "
-        "than half the time (default: {} on the Barrett rows, off on the iCub rows, whose "
-        "lift test is 7 times slower; 0: off)".format(DEFAULT_LIFT_PRUNE_QUERIES["barrett"]),
+        "than half the time (default: {barrett} on the Barrett rows, {icub} on the iCub rows, "
+        "whose lift test is 3-4 times slower; 0: off)".format(**DEFAULT_LIFT_PRUNE_QUERIES),
     )
     p.add_argument(
         "--k-range",
