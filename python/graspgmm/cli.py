@@ -373,7 +373,8 @@ def _fit_by_success(args: argparse.Namespace) -> int:
     ss = model.metadata.get("sigma_success")
     if ss:
         print("sigma  success")
-        best = model.metadata["planner_sigma"]
+        # The first choice; the prunings may have changed it (sigma_pruned, below).
+        best = model.metadata.get("sigma_pruned", {}).get("from", model.metadata["planner_sigma"])
         for sg, sc in zip(ss["sigmas"], ss["success"], strict=True):
             print(f"  {sg:<5g}{sc:7.1%}{'  <-' if sg == best else ''}")
     landing = model.metadata.get("components_landing")
@@ -389,6 +390,11 @@ def _fit_by_success(args: argparse.Namespace) -> int:
                 f"  {i:<7d}{rd['components']:<12d}{rd['success']:7.1%}{rd['lift']:6.0%}  "
                 f"{len(rd['dropped'])}"
             )
+    again = model.metadata.get("sigma_pruned")
+    if again:
+        print(f"sigma again on the {again['components']} components left  success")
+        for sg, sc in zip(again["sigmas"], again["success"], strict=True):
+            print(f"  {sg:<5g}{sc:7.1%}{'  <-' if sg == again['planner_sigma'] else ''}")
     print(
         f"K = {k} (success on {args.success_queries} queries, seed {seed}; auto would pick "
         f"{result.k}) on {len(ds)} grasps, {args.encoding}: sweep {t_sweep:.0f} s, success "

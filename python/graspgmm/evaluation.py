@@ -1814,8 +1814,9 @@ def fit_model_by_success(
 ) -> tuple:
     """Choose K of a sweep by :func:`success_scores`, then K and σ together among the best K by
     :func:`choose_k_and_sigma`, export that K's model and, with ``landing_queries``, prune it
-    by :func:`prune_by_landing`; with ``lift_queries``, last prune it by the lift test
-    (:func:`prune_by_lift`).
+    by :func:`prune_by_landing`; with ``lift_queries``, then prune it by the lift test
+    (:func:`prune_by_lift`). When the prunings dropped components, σ is scored again on what
+    is left (:func:`rechoose_sigma`, same queries as σ's first choice).
 
     The model's metadata get ``k_rule = "success"`` and ``k_success``: the queries, the seed,
     the K evaluated, their success rates and the K the likelihood rule of the fit picked; and
@@ -1865,6 +1866,7 @@ def fit_model_by_success(
         "validated": bool(kwargs.get("validate", True)),
     }
     model = fit_result.model_for(k, rule="success")
+    exported = model.n_components
     opts = {
         k_: v
         for k_, v in kwargs.items()
@@ -1879,7 +1881,82 @@ def fit_model_by_success(
         )
     if lift_queries:
         model, _ = prune_by_lift(model, dataset_path, lift_queries, LIFT_SEED + offset, **opts)
+    if sigmas is not None and model.n_components < exported:
+        model, _ = rechoose_sigma(
+            model,
+            dataset_path,
+            sigmas,
+            queries=int(kwargs.get("queries", sig["queries"].default)),
+            seed=int(kwargs.get("seed", SUCCESS_SEED)),
+            **opts,
+        )
     return k, scores, model
+
+
+def rechoose_sigma(model, dataset_path, sigmas=SIGMA_GRID, **kwargs) -> tuple:
+    """σ again, on a model the prunings changed: another σ replaces the model's only when it
+    scores strictly higher.
+
+    σ is chosen on the validated mixture (:func:`choose_k_and_sigma`), before
+    :func:`prune_by_landing` and :func:`prune_by_lift` drop components. With few components
+    left, the σ-boundary the planner projects onto can lie where every component's grasp
+    collides, and the geometry check then has nothing to fall back on: on the iCub cuboid
+    (17 Dec, 500 starts) the lift pruning left 2 of 4 components, and success at the chosen
+    σ = 1 fell from 99.2% to 91.2%, every failure a collision; at σ = 0.5 the same 2
+    components scored 100% on 200 queries. Keeping σ on ties leaves a model the prunings
+    barely changed as it was.
+
+    Parameters
+    ----------
+    model : graspgmm.GmmModel
+        The pruned model; its ``planner_sigma`` (else 1) is the σ to beat.
+    dataset_path : path
+    sigmas : iterable of float
+        Candidates; the model's σ is scored with them.
+    **kwargs
+        Options of :func:`planned_success` except ``sigma`` (``queries``, ``seed``, ...;
+        ``seed`` defaults to :data:`SUCCESS_SEED`, the queries σ was first chosen on).
+
+    Returns
+    -------
+    model : graspgmm.GmmModel
+        The same components, with ``planner_sigma`` the winner and metadata ``sigma_pruned``.
+    record : dict
+        ``{"components", "from", "sigmas", "success", "planner_sigma"}``: the model's size,
+        the σ it came with, the σ scored (largest first), their success, the σ kept.
+
+    Raises
+    ------
+    EvaluationError
+        ``sigma`` among the options, no candidate, or bad options of :func:`planned_success`.
+    """
+    if "sigma" in kwargs:
+        raise EvaluationError("rechoose_sigma: pass the candidates as `sigmas`, not `sigma`")
+    candidates = {float(s) for s in sigmas}
+    if not candidates:
+        raise EvaluationError("rechoose_sigma: no sigma to evaluate")
+    current = float(model.metadata.get("planner_sigma", 1.0))
+    grid = sorted(candidates | {current}, reverse=True)
+    opts = {"seed": SUCCESS_SEED, "progress": False, **kwargs}
+    scores = {
+        s: planned_success(model=model, dataset=dataset_path, sigma=s, **opts)["summary"][
+            "success_rate"
+        ]
+        for s in grid
+    }
+    best = max(grid, key=lambda s: (scores[s], s))
+    chosen = best if scores[best] > scores[current] else current
+    record = {
+        "components": int(model.n_components),
+        "from": current,
+        "sigmas": grid,
+        "success": [float(scores[s]) for s in grid],
+        "planner_sigma": chosen,
+    }
+    md = dict(model.metadata)
+    md["planner_sigma"] = chosen
+    md["sigma_pruned"] = record
+    return subset_model(model, np.ones(model.n_components, dtype=bool), md), record
 
 
 #: Seed of the queries whose landings prune components (:func:`prune_by_landing`): neither

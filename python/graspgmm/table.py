@@ -664,6 +664,8 @@ def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
             info["sigma"] = float(md["planner_sigma"])
             pairs = sorted(zip(ss["sigmas"], ss["success"], strict=True))
             info["sigma_scores"] = {f"{sg:g}": float(v) for sg, v in pairs}
+            if "sigma_pruned" in md:
+                info["sigma_pruned"] = md["sigma_pruned"]
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.stem}.{os.getpid()}.tmp.json")
     model.save(tmp)
