@@ -25,6 +25,7 @@ from graspgmm.evaluation import (
     planned_success,
     prune_by_landing,
     prune_by_lift,
+    rechoose_sigma,
     subset_model,
     success_scores,
     validate_components,
@@ -165,12 +166,22 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     assert lifted["judge"] == "lift" and lifted["rounds"][0]["components"] == kept - dropped
     dropped += len(lifted["rounds"][0]["dropped"])
     assert model.n_components == kept - dropped <= fitted
-    # sigma by success at that K, carried by the model and used by its planner by default.
+    # sigma by success at that K, carried by the model and used by its planner by default;
+    # scored again on what is left when the prunings dropped components.
     sigma = md["planner_sigma"]
     ss = md["sigma_success"]
-    assert ss["sigmas"] == sorted(SIGMA_GRID, reverse=True) and sigma in ss["sigmas"]
+    again = md.get("sigma_pruned")
+    assert (again is not None) == (dropped > 0)
+    first = again["from"] if again else sigma
+    assert ss["sigmas"] == sorted(SIGMA_GRID, reverse=True) and first in ss["sigmas"]
     assert ss == {k: v for k, v in next(c for c in cands if c["k"] == fitted).items() if k != "k"}
-    assert ss["success"][ss["sigmas"].index(sigma)] == max(ss["success"])
+    assert ss["success"][ss["sigmas"].index(first)] == max(ss["success"])
+    if again:
+        assert again["components"] == model.n_components and again["planner_sigma"] == sigma
+        assert again["sigmas"] == sorted(SIGMA_GRID, reverse=True)
+        scores_again = dict(zip(again["sigmas"], again["success"], strict=True))
+        assert scores_again[sigma] == max(again["success"])
+        assert sigma == first or scores_again[sigma] > scores_again[first]
     assert graspgmm.Planner(model).sigma == sigma
     assert graspgmm.Planner(model, sigma=1.0).sigma == 1.0
     printed = capsys.readouterr().out
@@ -344,3 +355,46 @@ def test_components_whose_planned_grasps_drop_the_object_are_pruned(trained) -> 
         prune_by_landing(model, data, queries=5, judge="weight")
     with pytest.raises(EvaluationError, match="lift"):
         prune_by_landing(model, data, queries=5, lift=True)
+
+
+def test_sigma_is_chosen_again_on_the_pruned_model(trained) -> None:
+    model_path, data, _ = trained
+    model = graspgmm.GmmModel.load(model_path)
+    kw = dict(queries=12, seed=3)
+
+    def scored(m):
+        return {
+            s: planned_success(model=m, dataset=data, sigma=s, **kw)["summary"]["success_rate"]
+            for s in (1.0, 0.5, 0.1)
+        }
+
+    # Two components left, as after the prunings; on this data sigma = 1 scores lowest.
+    kept = subset_model(model, np.arange(6) >= 4)
+    scores = scored(kept)
+    assert scores[1.0] < scores[0.5] == scores[0.1]
+    again, record = rechoose_sigma(kept, data, sigmas=(0.5, 0.1), **kw)
+    # The model's own sigma (none: the paper's 1) is scored with the candidates; of the
+    # best, the larger wins.
+    assert record == {
+        "components": 2,
+        "from": 1.0,
+        "sigmas": [1.0, 0.5, 0.1],
+        "success": [scores[1.0], scores[0.5], scores[0.1]],
+        "planner_sigma": 0.5,
+    }
+    assert again.metadata["planner_sigma"] == 0.5
+    assert again.metadata["sigma_pruned"] == record
+    np.testing.assert_array_equal(again.means, kept.means)
+    assert "sigma_pruned" not in kept.metadata
+    # A tie keeps the sigma the model came with, even against a larger one.
+    tied = subset_model(model, np.isin(np.arange(6), [0, 2]))
+    md = dict(tied.metadata, planner_sigma=0.1)
+    tied = subset_model(tied, np.ones(2, dtype=bool), md)
+    assert len(set(scored(tied).values())) == 1
+    same, rec = rechoose_sigma(tied, data, sigmas=(1.0, 0.5), **kw)
+    assert rec["from"] == 0.1 and rec["planner_sigma"] == 0.1
+    assert same.metadata["planner_sigma"] == 0.1
+    with pytest.raises(EvaluationError, match="sigmas"):
+        rechoose_sigma(kept, data, sigma=0.5)
+    with pytest.raises(EvaluationError, match="no sigma"):
+        rechoose_sigma(kept, data, sigmas=())

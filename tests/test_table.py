@@ -94,13 +94,15 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
     assert summary["components"] in (1, 2, 3)
     assert summary["core_batch_plan_us"] > 0
     fit = json.loads((out / "state" / f"{ROW}.fit.json").read_text())
-    assert fit["inputs"]["landing_queries"] == 20 and fit["inputs"]["success_rule"] == 4
+    assert fit["inputs"]["landing_queries"] == 20 and fit["inputs"]["success_rule"] == 5
     model = json.loads((out / "models" / f"{ROW}.json").read_text())
     rounds = model["metadata"]["components_landing"]["rounds"]
     assert fit["fit"]["landing"] == rounds and rounds[0]["components"] >= summary["components"]
     lifted = model["metadata"]["components_lift"]
     assert fit["inputs"]["lift_prune_queries"] == 10 and lifted["queries"] == 10
     assert fit["fit"]["lift_pruning"] == lifted["rounds"]
+    assert fit["fit"].get("sigma_pruned") == model["metadata"].get("sigma_pruned")
+    assert fit["fit"]["sigma"] == model["metadata"]["planner_sigma"]
     assert lifted["rounds"][0]["components"] == summary["components"] + len(
         lifted["rounds"][0]["dropped"]
     )

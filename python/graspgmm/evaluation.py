@@ -86,6 +86,7 @@ __all__ = [
     "object_noise",
     "perturb_hand_poses",
     "planned_success",
+    "rechoose_sigma",
     "run_cli",
     "sample_queries",
     "stdout_to_stderr",

@@ -893,8 +893,9 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         "sigma": opts.sigma if opts.components == "success" else None,
         # 2: the success rule validates components and chooses sigma; 3: and prunes them by
         # their planned grasps' landings; 4: and chooses K and sigma together among the
-        # best K (the fit is redone).
-        "success_rule": 4 if opts.components == "success" else None,
+        # best K (the fit is redone); 5: and scores sigma again when the prunings dropped
+        # components.
+        "success_rule": 5 if opts.components == "success" else None,
         "landing_queries": opts.landing_queries if opts.components == "success" else None,
         # Only when on, so that the manifests of fits without it stay valid.
         **({"lift_prune_queries": lift_prune} if lift_prune else {}),
