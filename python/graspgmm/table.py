@@ -102,7 +102,7 @@ STEPS = ("generate", "fit", "evaluate", "evaluate_checked")
 #: Seed offset of the success-based K choice, as ``graspgmm fit --components success``: K is
 #: not chosen on the final evaluation's queries.
 SUCCESS_SEED_OFFSET = 7919
-#: Default IPOPT starts for the iCub rows (docs/results.md: 1,500 give 1,091 and 762 grasps).
+#: Default IPOPT starts for the iCub rows (docs/results.md: 1,500 give 995 and 878 verified grasps).
 DEFAULT_STARTS = 1500
 DEFAULT_QUERIES = 3000
 DEFAULT_SUCCESS_QUERIES = 300
