@@ -1733,15 +1733,20 @@ def choose_sigma(
     if not sigmas:
         raise EvaluationError("choose_sigma: no sigma to evaluate")
     fit_result.base_metadata.pop("planner_sigma", None)
-    model = fit_result.model_for(k)
+    scores = _sigma_scores(fit_result.model_for(k), dataset_path, sigmas, kwargs)
+    return _record_sigma(fit_result, scores), scores
+
+
+def _sigma_scores(model, dataset_path, sigmas, kwargs: dict) -> dict[float, float]:
+    """Success of ``model`` at each σ, on the same queries (seed :data:`SUCCESS_SEED` unless
+    ``kwargs`` give one)."""
     opts = {"seed": SUCCESS_SEED, "progress": False, **kwargs}
-    scores = {
+    return {
         s: planned_success(model=model, dataset=dataset_path, sigma=s, **opts)["summary"][
             "success_rate"
         ]
         for s in sigmas
     }
-    return _record_sigma(fit_result, scores), scores
 
 
 def _record_sigma(fit_result, scores: dict) -> float:
@@ -1938,13 +1943,7 @@ def rechoose_sigma(model, dataset_path, sigmas=SIGMA_GRID, **kwargs) -> tuple:
         raise EvaluationError("rechoose_sigma: no sigma to evaluate")
     current = float(model.metadata.get("planner_sigma", 1.0))
     grid = sorted(candidates | {current}, reverse=True)
-    opts = {"seed": SUCCESS_SEED, "progress": False, **kwargs}
-    scores = {
-        s: planned_success(model=model, dataset=dataset_path, sigma=s, **opts)["summary"][
-            "success_rate"
-        ]
-        for s in grid
-    }
+    scores = _sigma_scores(model, dataset_path, grid, kwargs)
     best = max(grid, key=lambda s: (scores[s], s))
     chosen = best if scores[best] > scores[current] else current
     record = {
