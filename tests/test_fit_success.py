@@ -22,6 +22,7 @@ from graspgmm.evaluation import (
     choose_sigma,
     component_mean_grasps,
     evaluate,
+    lift_min_hold_for,
     planned_success,
     prune_by_landing,
     prune_by_lift,
@@ -137,7 +138,7 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     _, data, _ = trained
     out = tmp_path / "m.json"
     argv = ["fit", str(data), "--out", str(out), "--k-range", "2:14", "--success-queries", "8"]
-    argv += ["--landing-queries", "12", "--lift-prune-queries", "6"]
+    argv += ["--landing-queries", "12", "--lift-prune-queries", "6", "--lift-min-hold", "0.6"]
     assert main([*argv, "--no-progress"]) == 0
     model = graspgmm.GmmModel.load(out)
     md = model.metadata
@@ -163,6 +164,7 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     dropped = sum(len(r["dropped"]) for r in landing["rounds"])
     lifted = md["components_lift"]
     assert lifted["queries"] == 6 and lifted["seed"] == LIFT_SEED
+    assert lifted["min_success"] == 0.6  # --lift-min-hold, not the Barrett hand's 0.5
     assert lifted["judge"] == "lift" and lifted["rounds"][0]["components"] == kept - dropped
     dropped += len(lifted["rounds"][0]["dropped"])
     assert model.n_components == kept - dropped <= fitted
@@ -355,6 +357,30 @@ def test_components_whose_planned_grasps_drop_the_object_are_pruned(trained) -> 
         prune_by_landing(model, data, queries=5, judge="weight")
     with pytest.raises(EvaluationError, match="lift"):
         prune_by_landing(model, data, queries=5, lift=True)
+
+
+def test_the_lift_bar_is_the_hands_unless_given(trained, monkeypatch) -> None:
+    # The pruning itself is tested above; this checks which bar reaches it.
+    import graspgmm.evaluation as ev
+
+    model_path, data, _ = trained
+    model = graspgmm.GmmModel.load(model_path)
+    assert model.metadata["hand"] == "barrett"
+    assert lift_min_hold_for("barrett") == ev.DEFAULT_LIFT_MIN_HOLD == 0.5
+    assert lift_min_hold_for("icub") == 0.75 and lift_min_hold_for("shadow") == 0.5
+    bars = []
+    monkeypatch.setattr(ev, "prune_by_landing", lambda m, d, **kw: bars.append(kw) or (m, {}))
+    prune_by_lift(model, data, 4)
+    prune_by_lift(model, data, 4, min_success=None)
+    prune_by_lift(model, data, 4, min_success=0.9)
+    icub = subset_model(model, np.ones(6, dtype=bool), {**model.metadata, "hand": "icub"})
+    prune_by_lift(icub, data, 4)
+    assert [kw["min_success"] for kw in bars] == [0.5, 0.5, 0.9, 0.75]
+    assert all(kw["judge"] == "lift" and kw["rounds"] == 1 for kw in bars)
+    for bad in ("1.5", "-0.1", "half"):
+        with pytest.raises(SystemExit):
+            build_parser().parse_args(["fit", "d.npz", "--out", "m", "--lift-min-hold", bad])
+    assert build_parser().parse_args(["fit", "d", "--out", "m"]).lift_min_hold is None
 
 
 def test_sigma_is_chosen_again_on_the_pruned_model(trained) -> None:

@@ -334,3 +334,39 @@ def test_lift_pruning_is_a_fit_input_only_when_on(tmp_path, monkeypatch):
     assert table.options_from_args(args).lift_prune_queries == 40
     args = cli.build_parser().parse_args(["fit", "d.npz", "--out", "m.json"])
     assert args.lift_prune_queries is None  # the hand's default, as in the table
+
+
+def test_the_lift_bar_is_a_fit_input_only_when_not_the_first(tmp_path, monkeypatch):
+    # Fits made before the bar was an option (all at 0.5) stay valid; another bar redoes them.
+    monkeypatch.setattr(table, "_generate", lambda row, s, n, out, o: [out.write_bytes(b"d")])
+    bars = []
+
+    def fake_fit(data, out, opts):
+        bars.append(opts.lift_min_hold)
+        out.write_text(json.dumps({"bar": opts.lift_min_hold}))
+        return {"k": 2, "rule": "explicit"}
+
+    monkeypatch.setattr(table, "_fit", fake_fit)
+    monkeypatch.setattr(table, "_evaluate", lambda m, d, out, o, c: table._write_json(out, {}))
+    monkeypatch.setattr(table, "_evaluate_supports_check", lambda: True)
+    rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
+    opts.lift_prune_queries = 10
+    manifest = tmp_path / "state" / f"{ROW}.fit.json"
+    table.build_table(tmp_path, rows, opts)
+    assert "lift_min_hold" not in json.loads(manifest.read_text())["inputs"]
+    opts.lift_min_hold = 0.5  # the Barrett hand's own bar, given: nothing to redo
+    res = table.build_table(tmp_path, rows, opts)
+    assert [log.status for log in res[0].logs] == ["skipped"] * 4
+    opts.lift_min_hold = 0.8
+    res = table.build_table(tmp_path, rows, opts)
+    assert [log.status for log in res[0].logs] == ["skipped", "redone", "redone", "redone"]
+    assert json.loads(manifest.read_text())["inputs"]["lift_min_hold"] == 0.8
+    assert bars == [0.5, 0.8]  # the hand's bar is resolved before the fit
+    icub = table.resolve_rows("icub_cuboid")[0]
+    opts.lift_min_hold = None
+    assert opts.lift_min_hold_for(icub) == 0.75 and opts.lift_min_hold_for(rows[0]) == 0.5
+    opts.lift_min_hold = 0.8
+    assert "--lift-min-hold 0.8" in table.command_line(rows, opts)
+    args = cli.build_parser().parse_args(["table", "--lift-min-hold", "0.8"])
+    assert table.options_from_args(args).lift_min_hold == 0.8
+    assert cli.build_parser().parse_args(["table"]).lift_min_hold is None

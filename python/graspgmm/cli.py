@@ -14,6 +14,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from graspgmm.argtypes import fraction as _fraction
 from graspgmm.argtypes import nonneg_int as _nonneg_int
 from graspgmm.argtypes import positive_float as _positive_float
 from graspgmm.argtypes import positive_int as _positive_int
@@ -213,8 +214,9 @@ _FIT_EPILOG = """K rules (--components):
            components_landing); last, --lift-prune-queries more held-out queries
            (seed --seed + 1299709; default 600 for the Barrett hand, 200 for the iCub,
            whose lift test is 3-4 times slower) are planned and every grasp is
-           lift-tested, and the components whose grasps hold less than half the time
-           (with at least 3 of them) are dropped (metadata components_lift)
+           lift-tested, and the components whose grasps hold less often than
+           --lift-min-hold (default half the time for the Barrett hand, 75% for the
+           iCub; with at least 3 of them) are dropped (metadata components_lift)
   auto     largest K whose CV held-out log-likelihood is within one standard error of
            the best (no simulation)
   cv       K of the best CV held-out log-likelihood
@@ -275,9 +277,17 @@ def _fit_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="N",
         help="success rule: last, plan N more held-out queries, run the lift test on every "
-        "planned grasp and drop the components whose grasps hold less than half the time "
-        "(default: 600 for the Barrett hand, 0 (off) for the iCub; a lift test costs about "
-        "20 executions)",
+        "planned grasp and drop the components whose grasps hold less often than "
+        "--lift-min-hold (default: 600 for the Barrett hand, 200 for the iCub; 0: off; a "
+        "lift test costs about 20 executions)",
+    )
+    p.add_argument(
+        "--lift-min-hold",
+        type=_fraction,
+        default=None,
+        metavar="F",
+        help="success rule: the share of a component's planned grasps that must hold in the "
+        "lift pruning (default: 0.5 for the Barrett hand, 0.75 for the iCub)",
     )
     p.add_argument(
         "--min-quality-quantile",
@@ -361,6 +371,7 @@ def _fit_by_success(args: argparse.Namespace) -> int:
             validate=not args.keep_all_components,
             landing_queries=0 if args.keep_all_components else args.landing_queries,
             lift_queries=0 if args.keep_all_components else lift_prune,
+            lift_min_hold=args.lift_min_hold,
         )
     t_success = time.perf_counter() - t0 - t_sweep
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -1816,6 +1816,7 @@ def fit_model_by_success(
     sigmas=SIGMA_GRID,
     landing_queries: int = 0,
     lift_queries: int = 0,
+    lift_min_hold: float | None = None,
     **kwargs,
 ) -> tuple:
     """Choose K of a sweep by :func:`success_scores`, then K and σ together among the best K by
@@ -1841,6 +1842,9 @@ def fit_model_by_success(
     lift_queries : int
         Queries of :func:`prune_by_lift` (seed :data:`LIFT_SEED` plus the seed offset); 0
         (default) skips it.
+    lift_min_hold : float or None
+        The lift pruning's bar (share of a component's grasps that must hold); None
+        (default): the hand's, :func:`lift_min_hold_for`.
     **kwargs
         Passed to :func:`success_scores` (``ks``, ``validate`` and the options of
         :func:`planned_success`; K is scored at ``sigma``, by default 1).
@@ -1886,7 +1890,14 @@ def fit_model_by_success(
             model, dataset_path, queries=landing_queries, seed=LANDING_SEED + offset, **opts
         )
     if lift_queries:
-        model, _ = prune_by_lift(model, dataset_path, lift_queries, LIFT_SEED + offset, **opts)
+        model, _ = prune_by_lift(
+            model,
+            dataset_path,
+            lift_queries,
+            LIFT_SEED + offset,
+            min_success=lift_min_hold,
+            **opts,
+        )
     if sigmas is not None and model.n_components < exported:
         model, _ = rechoose_sigma(
             model,
@@ -1977,6 +1988,19 @@ LIFT_SEED = 1299709
 #: the bar is lower than the landing bar.
 DEFAULT_LIFT_MIN_HOLD = 0.5
 DEFAULT_LIFT_ROUNDS = 1
+#: The lift bar per hand where it differs from :data:`DEFAULT_LIFT_MIN_HOLD`. On the 1,500-start
+#: iCub cuboid the bar of 0.5 left 40 components whose planned grasps held 86.7% of the time on
+#: 150 evaluation queries; 0.75 dropped two more and held 90.0%, success 98.0 -> 98.7%
+#: (docs/results.md, "iCub cuboid at 1,500 starts").
+LIFT_MIN_HOLD_BY_HAND = {"icub": 0.75}
+
+
+def lift_min_hold_for(hand) -> float:
+    """The least share of a component's planned grasps that must hold in the lift test, for
+    ``hand`` (a name; :data:`LIFT_MIN_HOLD_BY_HAND`, else :data:`DEFAULT_LIFT_MIN_HOLD`)."""
+    return float(LIFT_MIN_HOLD_BY_HAND.get(str(hand), DEFAULT_LIFT_MIN_HOLD))
+
+
 #: What ``prune_by_landing`` judges a landing by: the metadata key of its record and the rule.
 _JUDGES = {
     "success": (
@@ -2153,9 +2177,11 @@ def prune_by_landing(
 
 
 def prune_by_lift(model, dataset_path, queries: int, seed: int = LIFT_SEED, **kwargs) -> tuple:
-    """``prune_by_landing(judge="lift")`` with the lift defaults (:data:`DEFAULT_LIFT_MIN_HOLD`,
-    :data:`DEFAULT_LIFT_ROUNDS`); ``kwargs`` as there."""
-    kwargs.setdefault("min_success", DEFAULT_LIFT_MIN_HOLD)
+    """``prune_by_landing(judge="lift")`` with the lift defaults (the bar of the model's hand,
+    :func:`lift_min_hold_for`, and :data:`DEFAULT_LIFT_ROUNDS`); ``kwargs`` as there
+    (``min_success=None`` means the hand's bar)."""
+    if kwargs.get("min_success") is None:
+        kwargs["min_success"] = lift_min_hold_for(model.metadata.get("hand"))
     kwargs.setdefault("rounds", DEFAULT_LIFT_ROUNDS)
     return prune_by_landing(
         model, dataset_path, queries=int(queries), seed=int(seed), judge="lift", **kwargs

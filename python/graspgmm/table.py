@@ -73,7 +73,7 @@ from pathlib import Path
 import numpy as np
 
 import graspgmm
-from graspgmm.argtypes import nonneg_int, positive_float, positive_int
+from graspgmm.argtypes import fraction, nonneg_int, positive_float, positive_int
 
 __all__ = [
     "BEGIN_MARKER",
@@ -304,6 +304,9 @@ class TableOptions:
         With ``components="success"``: queries of :func:`graspgmm.evaluation.prune_by_lift`
         after the landing pruning; 0 skips it; None (default): the hand's
         :data:`DEFAULT_LIFT_PRUNE_QUERIES` (:meth:`lift_prune_for`).
+    lift_min_hold : float or None
+        The lift pruning's bar; None (default): the hand's,
+        :func:`graspgmm.evaluation.lift_min_hold_for` (:meth:`lift_min_hold_for`).
     k_range, k_step : (int, int), int
         The sweep of the K choice.
     encoding : str
@@ -334,6 +337,7 @@ class TableOptions:
     success_queries: int = DEFAULT_SUCCESS_QUERIES
     landing_queries: int = DEFAULT_LANDING_QUERIES
     lift_prune_queries: int | None = None
+    lift_min_hold: float | None = None
     k_range: tuple[int, int] = DEFAULT_K_RANGE
     k_step: int = DEFAULT_K_STEP
     encoding: str = "rot6"
@@ -353,6 +357,14 @@ class TableOptions:
         if self.lift_prune_queries is not None:
             return int(self.lift_prune_queries)
         return DEFAULT_LIFT_PRUNE_QUERIES.get(row.hand, 0)
+
+    def lift_min_hold_for(self, row: Row) -> float:
+        """The lift pruning's bar in ``row``'s fit."""
+        from graspgmm.evaluation import lift_min_hold_for
+
+        if self.lift_min_hold is not None:
+            return float(self.lift_min_hold)
+        return lift_min_hold_for(row.hand)
 
     def forced(self, step: str) -> bool:
         """Whether ``--rerun`` forces ``step`` (it or an earlier step was named)."""
@@ -645,6 +657,7 @@ def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
                 sigmas=SIGMA_GRID if opts.sigma is None else None,
                 landing_queries=opts.landing_queries,
                 lift_queries=opts.lift_prune_queries,
+                lift_min_hold=opts.lift_min_hold,
                 queries=opts.success_queries,
                 seed=opts.seed + SUCCESS_SEED_OFFSET,
                 workers=opts.workers,
@@ -886,6 +899,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
             log(res, StepLog(row.name, "generate", status, step.record["seconds"], step.why))
 
     lift_prune = opts.lift_prune_for(row)
+    lift_hold = opts.lift_min_hold_for(row)
     fit_inputs = {
         "dataset_sha256": _sha256_file(data),
         "components": opts.components,
@@ -899,6 +913,8 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         "landing_queries": opts.landing_queries if opts.components == "success" else None,
         # Only when on, so that the manifests of fits without it stay valid.
         **({"lift_prune_queries": lift_prune} if lift_prune else {}),
+        # Only when it is not the first bar (0.5), for the same reason.
+        **({"lift_min_hold": lift_hold} if lift_prune and lift_hold != 0.5 else {}),
         "k_range": list(opts.k_range),
         "k_step": opts.k_step,
         "encoding": opts.encoding,
@@ -913,7 +929,11 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         _require_run(opts, step)
         status = "redone" if step.why and step.why != "no manifest" else "ran"
         t0 = time.perf_counter()
-        info = _fit(data, model, dataclasses.replace(opts, lift_prune_queries=lift_prune))
+        info = _fit(
+            data,
+            model,
+            dataclasses.replace(opts, lift_prune_queries=lift_prune, lift_min_hold=lift_hold),
+        )
         step.done(time.perf_counter() - t0, {"fit": info})
         log(res, StepLog(row.name, "fit", status, step.record["seconds"], step.why))
     fit_info = step.record.get("fit", {})
@@ -1207,6 +1227,7 @@ def command_line(rows: Sequence[Row], opts: TableOptions) -> str:
         "success_queries": "--success-queries",
         "landing_queries": "--landing-queries",
         "lift_prune_queries": "--lift-prune-queries",
+        "lift_min_hold": "--lift-min-hold",
         "k_step": "--k-step",
         "encoding": "--encoding",
         "seed": "--seed",
@@ -1356,8 +1377,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="with --components success: after the landing pruning, lift-test the planned "
         "grasps of N more held-out queries and drop the components whose grasps hold less "
-        "than half the time (default: {barrett} on the Barrett rows, {icub} on the iCub rows, "
-        "whose lift test is 3-4 times slower; 0: off)".format(**DEFAULT_LIFT_PRUNE_QUERIES),
+        "often than --lift-min-hold (default: {barrett} on the Barrett rows, {icub} on the "
+        "iCub rows, whose lift test is 3-4 times slower; 0: off)".format(
+            **DEFAULT_LIFT_PRUNE_QUERIES
+        ),
+    )
+    p.add_argument(
+        "--lift-min-hold",
+        type=fraction,
+        default=None,
+        metavar="F",
+        help="with --components success: the share of a component's planned grasps that must "
+        "hold in the lift pruning (default: 0.5 on the Barrett rows, 0.75 on the iCub rows)",
     )
     p.add_argument(
         "--k-range",
@@ -1454,6 +1485,7 @@ def options_from_args(args: argparse.Namespace) -> TableOptions:
         success_queries=args.success_queries,
         landing_queries=args.landing_queries,
         lift_prune_queries=args.lift_prune_queries,
+        lift_min_hold=args.lift_min_hold,
         k_range=tuple(args.k_range),
         k_step=args.k_step,
         encoding=args.encoding,
