@@ -336,4 +336,24 @@ def test_icub_superquadric_object_is_rebuilt_from_the_metadata():
     ex = Executor(ExecutorSpec.from_metadata(meta, 1e-3))
     np.testing.assert_allclose(ex.obj.mesh.vertices, sq.mesh.vertices)
     assert ex.spec.contact_model == "hard" and ex.spec.merge_radius == 0.005
+    # The generator verified its grasps against the convex shape: so does the evaluator.
+    assert ex.scene.object_collision == "convex"
+    ex.scene.close()
+
+
+@pytest.mark.slow
+def test_verified_icub_grasps_succeed_when_executed():
+    # An IPOPT grasp that passed the generator's check (convex superquadric, one closest point
+    # per fingertip) is executed from its own joints: the fingers clutch to contact and the
+    # evaluator must find it force-closure and collision-free. Judged on the concave mesh (one
+    # point per touching triangle), 3 of these 22 grasps failed.
+    from graspgmm.generation.optimization import ICubOptimizationTask
+
+    task = ICubOptimizationTask("cuboid")
+    recs = [r for i in range(30) for r in task.evaluate(i, np.random.default_rng([0, i]))]
+    assert len(recs) == 22
+    ex = Executor(ExecutorSpec.from_metadata(task.metadata(), 1e-3))
+    for r in recs:
+        res, _ = ex.execute(r.hand_pose, r.joints)
+        assert res["feasible"] and res["collision_free"] and res["force_closure"], res
     ex.scene.close()

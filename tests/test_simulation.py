@@ -125,6 +125,47 @@ def test_convex_decomposition_scene_closes_like_the_mesh(hand, tmp_path):
     assert list(tmp_path.glob("*.npz"))
 
 
+def test_convex_scene_measures_a_convex_object_like_its_mesh(hand):
+    from graspgmm.superquadric import cuboid
+
+    obj = object_from_mesh(cuboid().mesh, "cuboid", source="superquadric")
+    rng = np.random.default_rng(4)
+    with Scene(hand, obj) as mesh, Scene(hand, obj, object_collision="convex") as convex:
+        assert convex.object_collision == "convex"
+        seen_contact = 0
+        for _ in range(12):
+            # Palm above the object, pointing at it, a few millimetres to a few centimetres
+            # away; fingers half closed.
+            axis = rng.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            pose = np.r_[axis * rng.uniform(0.06, 0.1), _look_at(-axis)]
+            q = hand.pregrasp_joints([rng.uniform(0, np.pi)])
+            a, b = mesh.place(pose, q), convex.place(pose, q)
+            # The same surface: the same distances, to PyBullet's GJK precision.
+            assert abs(a - b) < 2e-4, (a, b)
+            mesh.close_fingers()
+            convex.close_fingers()
+            c = convex.contacts()
+            # One closest point per link against a convex shape.
+            assert len(set(c.links)) == len(c.links)
+            seen_contact += len(c) > 0
+        assert seen_contact > 0
+    torus = object_from_mesh(trimesh.creation.torus(0.05, 0.015), "torus")
+    with pytest.raises(SimulationError, match="not convex"):
+        Scene(hand, torus, object_collision="convex")
+    with pytest.raises(SimulationError, match="'mesh', 'convex' or 'decomposition'"):
+        Scene(hand, torus, object_collision="hull")
+
+
+def _look_at(z_dir: np.ndarray) -> np.ndarray:
+    """A unit quaternion (x, y, z, w) whose frame's z axis is ``z_dir``."""
+    from scipy.spatial.transform import Rotation
+
+    x = np.cross(z_dir, [0.0, 0.0, 1.0] if abs(z_dir[2]) < 0.9 else [1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    return Rotation.from_matrix(np.c_[x, np.cross(z_dir, x), z_dir]).as_quat()
+
+
 # ------------------------------------------------------------ collision margins
 
 _BOX_HAND_URDF = """<robot name="probe">

@@ -457,7 +457,11 @@ class Executor:
         self.spec = spec
         self.hand = get_hand(spec.hand)
         self.obj = spec.build_object()
-        self.scene = Scene(self.hand, self.obj)
+        # A superquadric's grasps were verified against its convex hull, one closest point per
+        # link (the generator's verify); judge them the same way. It is exact there (the
+        # superquadrics are convex) and 15-40 times faster than the concave-mesh queries.
+        convex = spec.superquadric is not None
+        self.scene = Scene(self.hand, self.obj, object_collision="convex" if convex else "mesh")
         self.out_lo, self.out_hi = self.hand.output_limits()
         self._lift: LiftTest | None = None
 

@@ -915,6 +915,9 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         **({"lift_prune_queries": lift_prune} if lift_prune else {}),
         # Only when it is not the first bar (0.5), for the same reason.
         **({"lift_min_hold": lift_hold} if lift_prune and lift_hold != 0.5 else {}),
+        # The iCub rows' fits execute grasps against the superquadric's convex shape since
+        # 17 Dec (the concave mesh before): older fits are redone, the Barrett rows' are not.
+        **_contact_geometry(row),
         "k_range": list(opts.k_range),
         "k_step": opts.k_step,
         "encoding": opts.encoding,
@@ -954,6 +957,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
             # check-off step survives the option's arrival.
             "check_geometry": bool(check),
             "graspgmm": graspgmm.__version__,
+            **_contact_geometry(row),
         }
         step = _Step(state, row.name, name, target, eval_inputs)
         bar.set_description(f"{row.name}: {name}")
@@ -976,6 +980,12 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         else:
             res.summary = summary
     res.core_batch_us = res.summary.get("core_batch_plan_us")
+
+
+def _contact_geometry(row: Row) -> dict:
+    """The object shape grasps of ``row`` are executed against, as a step input, for the rows
+    where it is not the concave mesh (:class:`graspgmm.evaluation.Executor`)."""
+    return {"object_collision": "convex"} if row.hand == "icub" else {}
 
 
 # ---------------------------------------------------------------- report
