@@ -341,6 +341,26 @@ def test_icub_superquadric_object_is_rebuilt_from_the_metadata():
     ex.scene.close()
 
 
+def test_lift_body_hull_keeps_every_vertex_within_its_tolerance():
+    from graspgmm.evaluation import LIFT_HULL_TOLERANCE, _coarse_hull
+    from graspgmm.superquadric import cuboid
+
+    hull = cuboid().mesh.convex_hull
+    coarse = _coarse_hull(hull, LIFT_HULL_TOLERANCE)
+    # A subset of the vertices, far fewer, and no vertex farther outside any of its facet
+    # planes than the tolerance (qhull's W option; the facets are checked by numpy here).
+    assert len(coarse.vertices) < len(hull.vertices) / 5
+    rows = {tuple(v) for v in np.asarray(hull.vertices)}
+    assert all(tuple(v) in rows for v in np.asarray(coarse.vertices))
+    n = coarse.face_normals
+    b = np.einsum("ij,ij->i", n, coarse.triangles[:, 0])
+    outside = (np.asarray(hull.vertices) @ n.T - b).max(axis=1)
+    assert outside.max() <= LIFT_HULL_TOLERANCE * (1 + 1e-6)
+    assert outside.max() > 0.2 * LIFT_HULL_TOLERANCE  # it did drop vertices near the surface
+    flat = trimesh.Trimesh(np.eye(3), np.zeros((0, 3), dtype=int))
+    assert _coarse_hull(flat, 1e-4) is flat  # degenerate: qhull fails, the hull is kept
+
+
 @pytest.mark.slow
 def test_verified_icub_grasps_succeed_when_executed():
     # An IPOPT grasp that passed the generator's check (convex superquadric, one closest point

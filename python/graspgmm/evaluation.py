@@ -577,6 +577,27 @@ def _eroded(hull, d: float):
     return trimesh.convex.convex_hull(hs.intersections)
 
 
+#: Largest distance (m) of the object's hull vertices outside the free body's hull in the lift
+#: test. Bullet's convex-hull support mapping visits every vertex, so a fine mesh's hull (8,066
+#: vertices for the iCub superquadrics) made a simulated step cost about 1 ms; at 0.1 mm
+#: qhull keeps about 800 of them, well inside the 1 mm collision margin of the hand's links.
+LIFT_HULL_TOLERANCE = 1e-4
+
+
+def _coarse_hull(hull, tolerance: float):
+    """``hull`` with the vertices qhull needs to keep every vertex within ``tolerance`` (m) of
+    it (qhull option ``W``: a point at most that far above a facet is not an outside point)."""
+    import trimesh
+    from scipy.spatial import ConvexHull, QhullError
+
+    verts = np.asarray(hull.vertices, dtype=float)
+    try:
+        keep = ConvexHull(verts, qhull_options=f"Qt W{tolerance:.9g}").vertices
+    except (QhullError, ValueError):  # degenerate input: the full hull works, only slower
+        return hull
+    return trimesh.convex.convex_hull(verts[keep])
+
+
 def free_object_body(
     executor: Executor,
     mass: float,
@@ -619,7 +640,7 @@ def free_object_body(
     mesh = obj.mesh
     convex = mesh.volume >= 0.99 * mesh.convex_hull.volume
     hulls = (
-        [mesh.convex_hull]
+        [_coarse_hull(mesh.convex_hull, LIFT_HULL_TOLERANCE)]
         if convex
         else convex_decomposition(obj, threshold=threshold, max_hulls=max_hulls)
     )
