@@ -299,19 +299,25 @@ def test_rerun_forces_a_step_and_the_steps_after_it(tmp_path, monkeypatch, capsy
     assert "--rerun STEP" in capsys.readouterr().out
 
 
-def test_lift_pruning_is_a_fit_input_only_when_on(tmp_path, monkeypatch):
-    # The steps' work is faked: this tests which manifests the option invalidates.
+def _fake_steps(monkeypatch, option: str) -> list:
+    """Fake every step's work; the fits record ``opts.<option>`` in the returned list. For
+    tests of which manifests an option invalidates."""
     monkeypatch.setattr(table, "_generate", lambda row, s, n, out, o: [out.write_bytes(b"d")])
-    seen = []
+    seen: list = []
 
     def fake_fit(data, out, opts):
-        seen.append(opts.lift_prune_queries)
-        out.write_text(json.dumps({"pruned by": opts.lift_prune_queries}))
+        seen.append(getattr(opts, option))
+        out.write_text(json.dumps({option: seen[-1]}))
         return {"k": 2, "rule": "explicit"}
 
     monkeypatch.setattr(table, "_fit", fake_fit)
     monkeypatch.setattr(table, "_evaluate", lambda m, d, out, o, c: table._write_json(out, {}))
     monkeypatch.setattr(table, "_evaluate_supports_check", lambda: True)
+    return seen
+
+
+def test_lift_pruning_is_a_fit_input_only_when_on(tmp_path, monkeypatch):
+    seen = _fake_steps(monkeypatch, "lift_prune_queries")
     rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
     opts.lift_prune_queries = 0
     table.build_table(tmp_path, rows, opts)
@@ -338,17 +344,7 @@ def test_lift_pruning_is_a_fit_input_only_when_on(tmp_path, monkeypatch):
 
 def test_the_lift_bar_is_a_fit_input_only_when_not_the_first(tmp_path, monkeypatch):
     # Fits made before the bar was an option (all at 0.5) stay valid; another bar redoes them.
-    monkeypatch.setattr(table, "_generate", lambda row, s, n, out, o: [out.write_bytes(b"d")])
-    bars = []
-
-    def fake_fit(data, out, opts):
-        bars.append(opts.lift_min_hold)
-        out.write_text(json.dumps({"bar": opts.lift_min_hold}))
-        return {"k": 2, "rule": "explicit"}
-
-    monkeypatch.setattr(table, "_fit", fake_fit)
-    monkeypatch.setattr(table, "_evaluate", lambda m, d, out, o, c: table._write_json(out, {}))
-    monkeypatch.setattr(table, "_evaluate_supports_check", lambda: True)
+    bars = _fake_steps(monkeypatch, "lift_min_hold")
     rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
     opts.lift_prune_queries = 10
     manifest = tmp_path / "state" / f"{ROW}.fit.json"
