@@ -2014,9 +2014,10 @@ LIFT_SEED = 1299709
 DEFAULT_LIFT_MIN_HOLD = 0.5
 DEFAULT_LIFT_ROUNDS = 1
 #: The lift bar per hand where it differs from :data:`DEFAULT_LIFT_MIN_HOLD`. On the 1,500-start
-#: iCub cuboid the bar of 0.5 left 40 components whose planned grasps held 86.7% of the time on
-#: 150 evaluation queries; 0.75 dropped two more and held 90.0%, success 98.0 -> 98.7%
-#: (docs/results.md, "iCub cuboid at 1,500 starts").
+#: iCub cuboid (judged on the concave mesh, before the convex contact geometry) the bar of 0.5
+#: left 40 components whose planned grasps held 86.7% of the time on 150 evaluation queries;
+#: 0.75 dropped two more and held 90.0%, success 98.0 -> 98.7% (docs/results.md, "iCub cuboid
+#: at 1,500 starts").
 LIFT_MIN_HOLD_BY_HAND = {"icub": 0.75}
 
 

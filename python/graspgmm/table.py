@@ -110,8 +110,9 @@ DEFAULT_SUCCESS_QUERIES = 300
 DEFAULT_LANDING_QUERIES = 2000
 DEFAULT_LIFT_QUERIES = 100
 #: Queries of the lift pruning (:func:`graspgmm.evaluation.prune_by_lift`) per hand, when
-#: ``--lift-prune-queries`` is not given. An iCub lift test takes 6-10 s against 2.3 s for the
-#: Barrett hand (the iCub's link hulls, per simulated step); 200 of them added 16-33 min to the
+#: ``--lift-prune-queries`` is not given. An iCub lift test took 6-10 s against 2.3 s for the
+#: Barrett hand (the iCub's link hulls and the object's 8,066-vertex hull, per simulated step;
+#: about half that since the hull is coarsened to 0.1 mm); 200 of them added 16-33 min to the
 #: 17 Dec iCub fits and took the cylinder's lift from 88 to 94% (docs/results.md).
 DEFAULT_LIFT_PRUNE_QUERIES = {"barrett": 600, "icub": 200}
 #: The sweep of ``graspgmm fit``'s success rule (``graspgmm.cli.SUCCESS_K_RANGE``).
