@@ -915,7 +915,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         # Only when on, so that the manifests of fits without it stay valid.
         **({"lift_prune_queries": lift_prune} if lift_prune else {}),
         # Only when it is not the first bar (0.5), for the same reason.
-        **({"lift_min_hold": lift_hold} if lift_prune and lift_hold != 0.5 else {}),
+        **({"lift_min_hold": lift_hold} if lift_prune and lift_hold != _FIRST_LIFT_BAR else {}),
         # The iCub rows' fits execute grasps against the superquadric's convex shape since
         # 17 Dec (the concave mesh before): older fits are redone, the Barrett rows' are not.
         **_contact_geometry(row),
@@ -981,6 +981,11 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         else:
             res.summary = summary
     res.core_batch_us = res.summary.get("core_batch_plan_us")
+
+
+#: The lift bar of every fit before the bar was an option
+#: (:data:`graspgmm.evaluation.DEFAULT_LIFT_MIN_HOLD`, then the only one).
+_FIRST_LIFT_BAR = 0.5
 
 
 def _contact_geometry(row: Row) -> dict:
