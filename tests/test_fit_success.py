@@ -23,6 +23,7 @@ from graspgmm.evaluation import (
     component_mean_grasps,
     evaluate,
     lift_min_hold_for,
+    lift_rounds_for,
     planned_success,
     prune_by_landing,
     prune_by_lift,
@@ -359,8 +360,8 @@ def test_components_whose_planned_grasps_drop_the_object_are_pruned(trained) -> 
         prune_by_landing(model, data, queries=5, lift=True)
 
 
-def test_the_lift_bar_is_the_hands_unless_given(trained, monkeypatch) -> None:
-    # The pruning itself is tested above; this checks which bar reaches it.
+def test_the_lift_bar_and_rounds_are_the_hands_unless_given(trained, monkeypatch) -> None:
+    # The pruning itself is tested above; this checks which bar and rounds reach it.
     import graspgmm.evaluation as ev
 
     model_path, data, _ = trained
@@ -375,12 +376,21 @@ def test_the_lift_bar_is_the_hands_unless_given(trained, monkeypatch) -> None:
     prune_by_lift(model, data, 4, min_success=0.9)
     icub = subset_model(model, np.ones(6, dtype=bool), {**model.metadata, "hand": "icub"})
     prune_by_lift(icub, data, 4)
-    assert [kw["min_success"] for kw in bars] == [0.5, 0.5, 0.9, 0.75]
-    assert all(kw["judge"] == "lift" and kw["rounds"] == 1 for kw in bars)
+    prune_by_lift(icub, data, 4, rounds=None)
+    prune_by_lift(icub, data, 4, rounds=1)
+    assert [kw["min_success"] for kw in bars] == [0.5, 0.5, 0.9, 0.75, 0.75, 0.75]
+    assert [kw["rounds"] for kw in bars] == [1, 1, 1, 2, 2, 1]
+    assert lift_rounds_for("barrett") == ev.DEFAULT_LIFT_ROUNDS == 1
+    assert lift_rounds_for("icub") == 2 and lift_rounds_for("shadow") == 1
+    assert all(kw["judge"] == "lift" for kw in bars)
     for bad in ("1.5", "-0.1", "half"):
         with pytest.raises(SystemExit):
             build_parser().parse_args(["fit", "d.npz", "--out", "m", "--lift-min-hold", bad])
     assert build_parser().parse_args(["fit", "d", "--out", "m"]).lift_min_hold is None
+    for bad in ("0", "-1", "two"):
+        with pytest.raises(SystemExit):
+            build_parser().parse_args(["fit", "d.npz", "--out", "m", "--lift-rounds", bad])
+    assert build_parser().parse_args(["fit", "d", "--out", "m"]).lift_rounds is None
 
 
 def test_sigma_is_chosen_again_on_the_pruned_model(trained) -> None:

@@ -369,3 +369,32 @@ def test_the_lift_bar_is_a_fit_input_only_when_not_the_first(tmp_path, monkeypat
     args = cli.build_parser().parse_args(["table", "--lift-min-hold", "0.8"])
     assert table.options_from_args(args).lift_min_hold == 0.8
     assert cli.build_parser().parse_args(["table"]).lift_min_hold is None
+
+
+def test_the_lift_rounds_are_a_fit_input_only_when_not_the_first(tmp_path, monkeypatch):
+    # Fits made before the rounds were an option (all with one) stay valid; more redo them.
+    rounds = _fake_steps(monkeypatch, "lift_rounds")
+    rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
+    opts.lift_prune_queries = 10
+    manifest = tmp_path / "state" / f"{ROW}.fit.json"
+    table.build_table(tmp_path, rows, opts)
+    assert "lift_rounds" not in json.loads(manifest.read_text())["inputs"]
+    opts.lift_rounds = 1  # the Barrett hand's own rounds, given: nothing to redo
+    res = table.build_table(tmp_path, rows, opts)
+    assert [log.status for log in res[0].logs] == ["skipped"] * 4
+    opts.lift_rounds = 3
+    res = table.build_table(tmp_path, rows, opts)
+    assert [log.status for log in res[0].logs] == ["skipped", "redone", "redone", "redone"]
+    assert json.loads(manifest.read_text())["inputs"]["lift_rounds"] == 3
+    assert rounds == [1, 3]  # the hand's rounds are resolved before the fit
+    icub = table.resolve_rows("icub_cylinder")[0]
+    opts.lift_rounds = None
+    assert opts.lift_rounds_for(icub) == 2 and opts.lift_rounds_for(rows[0]) == 1
+    opts.lift_rounds = 3
+    assert "--lift-rounds 3" in table.command_line(rows, opts)
+    args = cli.build_parser().parse_args(["table", "--lift-rounds", "3"])
+    assert table.options_from_args(args).lift_rounds == 3
+    assert cli.build_parser().parse_args(["table"]).lift_rounds is None
+    for bad in ("0", "two"):
+        with pytest.raises(SystemExit):
+            cli.build_parser().parse_args(["table", "--lift-rounds", bad])

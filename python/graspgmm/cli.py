@@ -216,7 +216,9 @@ _FIT_EPILOG = """K rules (--components):
            whose lift test is 3-4 times slower) are planned and every grasp is
            lift-tested, and the components whose grasps hold less often than
            --lift-min-hold (default half the time for the Barrett hand, 75% for the
-           iCub; with at least 3 of them) are dropped (metadata components_lift)
+           iCub; with at least 3 of them) are dropped, for up to --lift-rounds rounds
+           of fresh queries (default 1 for the Barrett hand, 2 for the iCub; metadata
+           components_lift)
   auto     largest K whose CV held-out log-likelihood is within one standard error of
            the best (no simulation)
   cv       K of the best CV held-out log-likelihood
@@ -288,6 +290,15 @@ def _fit_arguments(p: argparse.ArgumentParser) -> None:
         metavar="F",
         help="success rule: the share of a component's planned grasps that must hold in the "
         "lift pruning (default: 0.5 for the Barrett hand, 0.75 for the iCub)",
+    )
+    p.add_argument(
+        "--lift-rounds",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="success rule: the lift pruning's most rounds, each on --lift-prune-queries "
+        "fresh queries and run only while the previous one dropped components (default: 1 "
+        "for the Barrett hand, 2 for the iCub)",
     )
     p.add_argument(
         "--min-quality-quantile",
@@ -372,6 +383,7 @@ def _fit_by_success(args: argparse.Namespace) -> int:
             landing_queries=0 if args.keep_all_components else args.landing_queries,
             lift_queries=0 if args.keep_all_components else lift_prune,
             lift_min_hold=args.lift_min_hold,
+            lift_rounds=args.lift_rounds,
         )
     t_success = time.perf_counter() - t0 - t_sweep
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

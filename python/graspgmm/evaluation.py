@@ -1842,6 +1842,7 @@ def fit_model_by_success(
     landing_queries: int = 0,
     lift_queries: int = 0,
     lift_min_hold: float | None = None,
+    lift_rounds: int | None = None,
     **kwargs,
 ) -> tuple:
     """Choose K of a sweep by :func:`success_scores`, then K and σ together among the best K by
@@ -1870,6 +1871,9 @@ def fit_model_by_success(
     lift_min_hold : float or None
         The lift pruning's bar (share of a component's grasps that must hold); None
         (default): the hand's, :func:`lift_min_hold_for`.
+    lift_rounds : int or None
+        The lift pruning's most rounds (each with fresh queries, run only while the previous
+        one dropped components); None (default): the hand's, :func:`lift_rounds_for`.
     **kwargs
         Passed to :func:`success_scores` (``ks``, ``validate`` and the options of
         :func:`planned_success`; K is scored at ``sigma``, by default 1).
@@ -1921,6 +1925,7 @@ def fit_model_by_success(
             lift_queries,
             LIFT_SEED + offset,
             min_success=lift_min_hold,
+            rounds=lift_rounds,
             **opts,
         )
     if sigmas is not None and model.n_components < exported:
@@ -2013,6 +2018,13 @@ LIFT_SEED = 1299709
 #: the bar is lower than the landing bar.
 DEFAULT_LIFT_MIN_HOLD = 0.5
 DEFAULT_LIFT_ROUNDS = 1
+#: The lift pruning's rounds per hand where they differ from :data:`DEFAULT_LIFT_ROUNDS`. On
+#: the 1,500-start iCub cylinder (17 Dec) one round of 200 queries dropped 4 of 20 components
+#: and kept one whose planned grasps then held 7 of 15 times in the evaluation's lift test (8
+#: of its 10 failures, lift 87%); a second round of 200 fresh queries dropped exactly that
+#: one, and lift rose to 95% with success unchanged at 99.6% (docs/results.md). A second
+#: round runs only when the first dropped components.
+LIFT_ROUNDS_BY_HAND = {"icub": 2}
 #: The lift bar per hand where it differs from :data:`DEFAULT_LIFT_MIN_HOLD`. On the 1,500-start
 #: iCub cuboid (judged on the concave mesh, before the convex contact geometry) the bar of 0.5
 #: left 40 components whose planned grasps held 86.7% of the time on 150 evaluation queries;
@@ -2025,6 +2037,12 @@ def lift_min_hold_for(hand) -> float:
     """The least share of a component's planned grasps that must hold in the lift test, for
     ``hand`` (a name; :data:`LIFT_MIN_HOLD_BY_HAND`, else :data:`DEFAULT_LIFT_MIN_HOLD`)."""
     return float(LIFT_MIN_HOLD_BY_HAND.get(str(hand), DEFAULT_LIFT_MIN_HOLD))
+
+
+def lift_rounds_for(hand) -> int:
+    """The lift pruning's most rounds for ``hand`` (a name; :data:`LIFT_ROUNDS_BY_HAND`, else
+    :data:`DEFAULT_LIFT_ROUNDS`)."""
+    return int(LIFT_ROUNDS_BY_HAND.get(str(hand), DEFAULT_LIFT_ROUNDS))
 
 
 #: What ``prune_by_landing`` judges a landing by: the metadata key of its record and the rule.
@@ -2203,12 +2221,14 @@ def prune_by_landing(
 
 
 def prune_by_lift(model, dataset_path, queries: int, seed: int = LIFT_SEED, **kwargs) -> tuple:
-    """``prune_by_landing(judge="lift")`` with the lift defaults (the bar of the model's hand,
-    :func:`lift_min_hold_for`, and :data:`DEFAULT_LIFT_ROUNDS`); ``kwargs`` as there
-    (``min_success=None`` means the hand's bar)."""
+    """``prune_by_landing(judge="lift")`` with the lift defaults of the model's hand (the bar,
+    :func:`lift_min_hold_for`, and the rounds, :func:`lift_rounds_for`); ``kwargs`` as there
+    (``min_success=None`` and ``rounds=None`` mean the hand's)."""
+    hand = model.metadata.get("hand")
     if kwargs.get("min_success") is None:
-        kwargs["min_success"] = lift_min_hold_for(model.metadata.get("hand"))
-    kwargs.setdefault("rounds", DEFAULT_LIFT_ROUNDS)
+        kwargs["min_success"] = lift_min_hold_for(hand)
+    if kwargs.get("rounds") is None:
+        kwargs["rounds"] = lift_rounds_for(hand)
     return prune_by_landing(
         model, dataset_path, queries=int(queries), seed=int(seed), judge="lift", **kwargs
     )

@@ -308,6 +308,9 @@ class TableOptions:
     lift_min_hold : float or None
         The lift pruning's bar; None (default): the hand's,
         :func:`graspgmm.evaluation.lift_min_hold_for` (:meth:`lift_min_hold_for`).
+    lift_rounds : int or None
+        The lift pruning's most rounds; None (default): the hand's,
+        :func:`graspgmm.evaluation.lift_rounds_for` (:meth:`lift_rounds_for`).
     k_range, k_step : (int, int), int
         The sweep of the K choice.
     encoding : str
@@ -339,6 +342,7 @@ class TableOptions:
     landing_queries: int = DEFAULT_LANDING_QUERIES
     lift_prune_queries: int | None = None
     lift_min_hold: float | None = None
+    lift_rounds: int | None = None
     k_range: tuple[int, int] = DEFAULT_K_RANGE
     k_step: int = DEFAULT_K_STEP
     encoding: str = "rot6"
@@ -366,6 +370,14 @@ class TableOptions:
         if self.lift_min_hold is not None:
             return float(self.lift_min_hold)
         return lift_min_hold_for(row.hand)
+
+    def lift_rounds_for(self, row: Row) -> int:
+        """The lift pruning's most rounds in ``row``'s fit."""
+        from graspgmm.evaluation import lift_rounds_for
+
+        if self.lift_rounds is not None:
+            return int(self.lift_rounds)
+        return lift_rounds_for(row.hand)
 
     def forced(self, step: str) -> bool:
         """Whether ``--rerun`` forces ``step`` (it or an earlier step was named)."""
@@ -659,6 +671,7 @@ def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
                 landing_queries=opts.landing_queries,
                 lift_queries=opts.lift_prune_queries,
                 lift_min_hold=opts.lift_min_hold,
+                lift_rounds=opts.lift_rounds,
                 queries=opts.success_queries,
                 seed=opts.seed + SUCCESS_SEED_OFFSET,
                 workers=opts.workers,
@@ -901,6 +914,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
 
     lift_prune = opts.lift_prune_for(row)
     lift_hold = opts.lift_min_hold_for(row)
+    lift_rounds = opts.lift_rounds_for(row)
     fit_inputs = {
         "dataset_sha256": _sha256_file(data),
         "components": opts.components,
@@ -916,6 +930,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         **({"lift_prune_queries": lift_prune} if lift_prune else {}),
         # Only when it is not the first bar (0.5), for the same reason.
         **({"lift_min_hold": lift_hold} if lift_prune and lift_hold != _FIRST_LIFT_BAR else {}),
+        **({"lift_rounds": lift_rounds} if lift_prune and lift_rounds > _FIRST_LIFT_ROUNDS else {}),
         # The iCub rows' fits execute grasps against the superquadric's convex shape since
         # 17 Dec (the concave mesh before): older fits are redone, the Barrett rows' are not.
         **_contact_geometry(row),
@@ -936,7 +951,12 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         info = _fit(
             data,
             model,
-            dataclasses.replace(opts, lift_prune_queries=lift_prune, lift_min_hold=lift_hold),
+            dataclasses.replace(
+                opts,
+                lift_prune_queries=lift_prune,
+                lift_min_hold=lift_hold,
+                lift_rounds=lift_rounds,
+            ),
         )
         step.done(time.perf_counter() - t0, {"fit": info})
         log(res, StepLog(row.name, "fit", status, step.record["seconds"], step.why))
@@ -986,6 +1006,8 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
 #: The lift bar of every fit before the bar was an option
 #: (:data:`graspgmm.evaluation.DEFAULT_LIFT_MIN_HOLD`, then the only one).
 _FIRST_LIFT_BAR = 0.5
+#: Likewise the lift pruning's rounds (:data:`graspgmm.evaluation.DEFAULT_LIFT_ROUNDS`).
+_FIRST_LIFT_ROUNDS = 1
 
 
 def _contact_geometry(row: Row) -> dict:
@@ -1244,6 +1266,7 @@ def command_line(rows: Sequence[Row], opts: TableOptions) -> str:
         "landing_queries": "--landing-queries",
         "lift_prune_queries": "--lift-prune-queries",
         "lift_min_hold": "--lift-min-hold",
+        "lift_rounds": "--lift-rounds",
         "k_step": "--k-step",
         "encoding": "--encoding",
         "seed": "--seed",
@@ -1407,6 +1430,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "hold in the lift pruning (default: 0.5 on the Barrett rows, 0.75 on the iCub rows)",
     )
     p.add_argument(
+        "--lift-rounds",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="with --components success: the lift pruning's most rounds, each on fresh "
+        "queries and run only while the previous one dropped components (default: 1 on the "
+        "Barrett rows, 2 on the iCub rows)",
+    )
+    p.add_argument(
         "--k-range",
         type=_k_range,
         default=DEFAULT_K_RANGE,
@@ -1502,6 +1534,7 @@ def options_from_args(args: argparse.Namespace) -> TableOptions:
         landing_queries=args.landing_queries,
         lift_prune_queries=args.lift_prune_queries,
         lift_min_hold=args.lift_min_hold,
+        lift_rounds=args.lift_rounds,
         k_range=tuple(args.k_range),
         k_step=args.k_step,
         encoding=args.encoding,
