@@ -337,16 +337,22 @@ def test_icub_superquadric_object_is_rebuilt_from_the_metadata():
     np.testing.assert_allclose(ex.obj.mesh.vertices, sq.mesh.vertices)
     assert ex.spec.contact_model == "hard" and ex.spec.merge_radius == 0.005
     # The generator verified its grasps against the convex shape: so does the evaluator.
-    assert ex.scene.object_collision == "convex"
+    assert ex.scene.object_collision == "convex" and ex.scene.hull_slack > 0
+    # The lift test's free body: the coarse hull, eroded, coarsened again (moving the planes in
+    # splits vertices: 3,170 of them before), about 650 of the hull's 8,066 vertices.
+    lt = ex.lift
+    n_body = lt.pb.getMeshData(lt.body, -1, physicsClientId=lt.cid)[0]
+    assert n_body < len(sq.mesh.convex_hull.vertices) / 8
     ex.scene.close()
 
 
 def test_lift_body_hull_keeps_every_vertex_within_its_tolerance():
-    from graspgmm.evaluation import LIFT_HULL_TOLERANCE, _coarse_hull
+    from graspgmm.evaluation import LIFT_HULL_TOLERANCE
+    from graspgmm.simulation import coarse_hull
     from graspgmm.superquadric import cuboid
 
     hull = cuboid().mesh.convex_hull
-    coarse = _coarse_hull(hull, LIFT_HULL_TOLERANCE)
+    coarse = coarse_hull(hull, LIFT_HULL_TOLERANCE)
     # A subset of the vertices, far fewer, and no vertex farther outside any of its facet
     # planes than the tolerance (qhull's W option; the facets are checked by numpy here).
     assert len(coarse.vertices) < len(hull.vertices) / 5
@@ -358,7 +364,7 @@ def test_lift_body_hull_keeps_every_vertex_within_its_tolerance():
     assert outside.max() <= LIFT_HULL_TOLERANCE * (1 + 1e-6)
     assert outside.max() > 0.2 * LIFT_HULL_TOLERANCE  # it did drop vertices near the surface
     flat = trimesh.Trimesh(np.eye(3), np.zeros((0, 3), dtype=int))
-    assert _coarse_hull(flat, 1e-4) is flat  # degenerate: qhull fails, the hull is kept
+    assert coarse_hull(flat, 1e-4) is flat  # degenerate: qhull fails, the hull is kept
 
 
 @pytest.mark.slow

@@ -157,6 +157,40 @@ def test_convex_scene_measures_a_convex_object_like_its_mesh(hand):
         Scene(hand, torus, object_collision="hull")
 
 
+def test_convex_scene_bounds_its_distances_by_a_coarser_hull(hand):
+    # The convex scene's hull body has a fraction of the object's vertices (Bullet's support
+    # mapping visits them all); its distances, lowered by the slack, stay lower bounds within
+    # the slack of the exact ones.
+    import pybullet as pb
+
+    from graspgmm.simulation import CONVEX_BOUND_TOLERANCE
+    from graspgmm.superquadric import cylinder
+
+    obj = object_from_mesh(cylinder().mesh, "cylinder", source="superquadric")
+    rng = np.random.default_rng(11)
+    with Scene(hand, obj) as mesh, Scene(hand, obj, object_collision="convex") as sc:
+        assert mesh.hull_slack == 0.0
+        assert 0.5 * CONVEX_BOUND_TOLERANCE < sc.hull_slack <= CONVEX_BOUND_TOLERANCE * 1.001
+        n_hull = pb.getMeshData(sc.hull_id, -1, physicsClientId=sc._cid)[0]
+        n_obj = pb.getMeshData(sc.object_id, -1, physicsClientId=sc._cid)[0]
+        assert n_hull < n_obj / 5
+        compared = 0
+        for _ in range(10):
+            axis = rng.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            pose = np.r_[axis * rng.uniform(0.04, 0.08), _look_at(-axis)]
+            sc.place(pose, hand.pregrasp_joints([rng.uniform(0, np.pi)]))
+            bound = sc.link_distances(0.02, hull=True)
+            for li, b in bound.items():
+                exact = min(d for *_, d in sc.closest_points(0.03, link=li))
+                # Bullet's GJK stops at a relative precision: up to about 1% of the distance
+                # here (tens of micrometres at 2-4 mm), a few micrometres at contact.
+                tol = 2e-6 + 0.02 * abs(exact)
+                assert b - tol <= exact <= b + sc.hull_slack + tol, (li, b, exact)
+                compared += 1
+        assert compared > 10
+
+
 def _look_at(z_dir: np.ndarray) -> np.ndarray:
     """A unit quaternion (x, y, z, w) whose frame's z axis is ``z_dir``."""
     from scipy.spatial.transform import Rotation

@@ -362,7 +362,11 @@ def test_the_lift_bar_is_a_fit_input_only_when_not_the_first(tmp_path, monkeypat
     opts.lift_min_hold = None
     assert opts.lift_min_hold_for(icub) == 0.75 and opts.lift_min_hold_for(rows[0]) == 0.5
     # The iCub rows' steps record the convex contact geometry, the Barrett rows' nothing new.
-    assert table._contact_geometry(icub) == {"object_collision": "convex"}
+    assert table._contact_geometry(icub) == {
+        "object_collision": "convex",
+        "convex_bound_tolerance": 1e-4,
+        "lift_body_tolerance": 1e-4,
+    }
     assert table._contact_geometry(rows[0]) == {}
     opts.lift_min_hold = 0.8
     assert "--lift-min-hold 0.8" in table.command_line(rows, opts)

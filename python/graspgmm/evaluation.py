@@ -584,20 +584,6 @@ def _eroded(hull, d: float):
 LIFT_HULL_TOLERANCE = 1e-4
 
 
-def _coarse_hull(hull, tolerance: float):
-    """``hull`` with the vertices qhull needs to keep every vertex within ``tolerance`` (m) of
-    it (qhull option ``W``: a point at most that far above a facet is not an outside point)."""
-    import trimesh
-    from scipy.spatial import ConvexHull, QhullError
-
-    verts = np.asarray(hull.vertices, dtype=float)
-    try:
-        keep = ConvexHull(verts, qhull_options=f"Qt W{tolerance:.9g}").vertices
-    except (QhullError, ValueError):  # degenerate input: the full hull works, only slower
-        return hull
-    return trimesh.convex.convex_hull(verts[keep])
-
-
 def free_object_body(
     executor: Executor,
     mass: float,
@@ -635,17 +621,22 @@ def free_object_body(
     import trimesh
 
     from graspgmm.objects import convex_decomposition
+    from graspgmm.simulation import coarse_hull
 
     obj, cid = executor.obj, executor.scene._cid
     mesh = obj.mesh
     convex = mesh.volume >= 0.99 * mesh.convex_hull.volume
     hulls = (
-        [_coarse_hull(mesh.convex_hull, LIFT_HULL_TOLERANCE)]
+        [coarse_hull(mesh.convex_hull, LIFT_HULL_TOLERANCE)]
         if convex
         else convex_decomposition(obj, threshold=threshold, max_hulls=max_hulls)
     )
     if erode is not None:
         hulls = [_eroded(h, erode) for h in hulls]
+        if convex:
+            # Moving the planes in splits every vertex where more than three facets meet
+            # (800 vertices became 3,170 on the iCub superquadrics): coarsen once more.
+            hulls = [coarse_hull(h, LIFT_HULL_TOLERANCE) for h in hulls]
     com = np.asarray(obj.center_of_mass, dtype=float)
     # PyBullet's compound shapes take mesh files, not vertex lists; it reads them at once.
     with tempfile.TemporaryDirectory(prefix="graspgmm-lift-") as tmp:

@@ -77,6 +77,50 @@ def check_pose(pose) -> np.ndarray:
     return np.r_[p[:3], p[3:] / qn]
 
 
+#: How far (m) a convex object's vertices may lie outside the coarse hull that bounds its
+#: distances in :class:`Scene` (``object_collision="convex"``). Bullet's support mapping visits
+#: every vertex of a convex hull, so a whole-hand query against the 8,066-vertex iCub
+#: superquadrics cost about 2.7 ms; at 0.1 mm qhull keeps 10-25% of them.
+CONVEX_BOUND_TOLERANCE = 1e-4
+
+
+def coarse_hull(hull, tolerance: float):
+    """``hull`` with only the vertices qhull needs to keep every vertex within ``tolerance``
+    (m) above one of its facets (qhull option ``W``).
+
+    Parameters
+    ----------
+    hull : trimesh.Trimesh
+        A convex mesh.
+    tolerance : float
+
+    Returns
+    -------
+    trimesh.Trimesh
+        A convex hull of a subset of the vertices; ``hull`` itself when qhull fails on it
+        (degenerate input: the full hull works, only slower).
+    """
+    import trimesh
+    from scipy.spatial import ConvexHull, QhullError
+
+    verts = np.asarray(hull.vertices, dtype=float)
+    try:
+        keep = ConvexHull(verts, qhull_options=f"Qt W{tolerance:.9g}").vertices
+    except (QhullError, ValueError):
+        return hull
+    return trimesh.convex.convex_hull(verts[keep])
+
+
+def _farthest_outside(points: np.ndarray, hull) -> float:
+    """Largest Euclidean distance (m) of ``points`` outside the convex mesh ``hull`` (0 when all
+    lie inside or on it)."""
+    import trimesh
+
+    # trimesh's signed distance is positive inside and negative outside.
+    d = trimesh.proximity.signed_distance(hull, np.asarray(points, dtype=float))
+    return float(max(0.0, -np.min(d)))
+
+
 def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate ``v`` (3,) by the unit quaternion ``quat`` (x, y, z, w)."""
     m = np.asarray(pb.getMatrixFromQuaternion(list(map(float, quat)))).reshape(3, 3)
@@ -106,7 +150,8 @@ class Scene:
     object_collision : {"mesh", "convex", "decomposition"}
         ``"mesh"`` (default): the exact triangle mesh as a static concave shape;
         ``"convex"``: the mesh as one convex shape, for convex objects only (exact there, one
-        closest point per link, and 15-40 times faster to query than the concave mesh);
+        closest point per link, and 15-40 times faster to query than the concave mesh; the
+        hull body that bounds its distances is then a coarser hull, see :meth:`closest_points`);
         ``"decomposition"``: a compound of CoACD convex hulls (approximate, cached).
     query_margin : float
         Distance (m) up to which link-object distances are measured; farther counts as free.
@@ -226,6 +271,15 @@ class Scene:
         # where the exact concave mesh would return a point per nearby triangle. It takes part
         # in no collision (filter mask 0) and has no visual.
         hull = mesh.convex_hull
+        self._hull_slack = 0.0
+        if object_collision == "convex":
+            # The object is its own hull, so a bound is only worth having when it is cheaper:
+            # a hull of fewer vertices, its distances lowered by how far the object reaches
+            # out of it (the object lies in the coarse hull dilated by that slack).
+            coarse = coarse_hull(hull, CONVEX_BOUND_TOLERANCE)
+            if coarse is not hull:
+                self._hull_slack = _farthest_outside(hull.vertices, coarse)
+                hull = coarse
         hcol = pb.createCollisionShape(
             pb.GEOM_MESH, vertices=np.asarray(hull.vertices).tolist(), physicsClientId=cid
         )
@@ -311,6 +365,12 @@ class Scene:
             for body in (self.object_id, self.hull_id)
         }
 
+    @property
+    def hull_slack(self) -> float:
+        """How far (m) the object reaches out of the hull body that bounds its distances: 0,
+        except with ``object_collision="convex"`` (a coarser hull, :meth:`closest_points`)."""
+        return self._hull_slack
+
     def margins(self) -> dict[str, float]:
         """The collision-margin padding added back to PyBullet's distances (m).
 
@@ -338,7 +398,11 @@ class Scene:
         distance : float
             Largest true distance returned (m).
         hull : bool
-            Query the object's convex hull instead of the object.
+            Query the object's convex hull instead of the object. Its distances are lower
+            bounds on the object's. With ``object_collision="convex"`` the hull is a coarser
+            one (:data:`CONVEX_BOUND_TOLERANCE`) and its distances are lowered by the object's
+            largest reach out of it (:attr:`hull_slack`), so the bound holds, and its points
+            lie on that coarse hull; otherwise the slack is 0.
         link : int, optional
             Only this PyBullet link index of the hand.
 
@@ -349,18 +413,19 @@ class Scene:
             (3,, from the object towards the hand) and the signed distance (m).
         """
         body = self.hull_id if hull else self.object_id
+        slack = self._hull_slack if hull else 0.0
         kw = {} if link is None else {"linkIndexA": link}
         hand_off, body_off = self._offset[self.hand_id], self._offset[body]
         out = []
         for c in pb.getClosestPoints(
             self.hand_id,
             body,
-            distance + self._max_offset[body],
+            distance + slack + self._max_offset[body],
             physicsClientId=self._cid,
             **kw,
         ):
             ob = body_off.get(c[4], 0.0)
-            d = c[8] + hand_off.get(c[3], 0.0) + ob
+            d = c[8] + hand_off.get(c[3], 0.0) + ob - slack
             if d <= distance:
                 n = np.asarray(c[7], dtype=float)
                 out.append((c[3], np.asarray(c[6], dtype=float) - ob * n, n, d))

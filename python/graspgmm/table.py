@@ -1012,8 +1012,24 @@ _FIRST_LIFT_ROUNDS = 1
 
 def _contact_geometry(row: Row) -> dict:
     """The object shape grasps of ``row`` are executed against, as a step input, for the rows
-    where it is not the concave mesh (:class:`graspgmm.evaluation.Executor`)."""
-    return {"object_collision": "convex"} if row.hand == "icub" else {}
+    where it is not the concave mesh (:class:`graspgmm.evaluation.Executor`).
+
+    The iCub rows also record the tolerances of the coarse hulls that bound the convex
+    scene's distances (:data:`graspgmm.simulation.CONVEX_BOUND_TOLERANCE`) and shape the lift
+    test's free body (:data:`graspgmm.evaluation.LIFT_HULL_TOLERANCE`, applied again after the
+    erosion since 18 Dec): they change the closing steps and the lift's contacts slightly, so
+    fits and evaluations made before are redone.
+    """
+    if row.hand != "icub":
+        return {}
+    from graspgmm.evaluation import LIFT_HULL_TOLERANCE
+    from graspgmm.simulation import CONVEX_BOUND_TOLERANCE
+
+    return {
+        "object_collision": "convex",
+        "convex_bound_tolerance": CONVEX_BOUND_TOLERANCE,
+        "lift_body_tolerance": LIFT_HULL_TOLERANCE,
+    }
 
 
 # ---------------------------------------------------------------- report
