@@ -342,63 +342,48 @@ def test_lift_pruning_is_a_fit_input_only_when_on(tmp_path, monkeypatch):
     assert args.lift_prune_queries is None  # the hand's default, as in the table
 
 
-def test_the_lift_bar_is_a_fit_input_only_when_not_the_first(tmp_path, monkeypatch):
-    # Fits made before the bar was an option (all at 0.5) stay valid; another bar redoes them.
-    bars = _fake_steps(monkeypatch, "lift_min_hold")
+@pytest.mark.parametrize(
+    ("option", "first", "other", "icub", "bad"),
+    [("lift_min_hold", 0.5, 0.8, 0.75, "1.5"), ("lift_rounds", 1, 3, 2, "0")],
+)
+def test_a_lift_option_is_a_fit_input_only_when_not_the_first(
+    tmp_path, monkeypatch, option, first, other, icub, bad
+):
+    # Fits made before the option existed (all at its first value: the bar 0.5, one round)
+    # stay valid; another value redoes them.
+    seen = _fake_steps(monkeypatch, option)
     rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
     opts.lift_prune_queries = 10
     manifest = tmp_path / "state" / f"{ROW}.fit.json"
     table.build_table(tmp_path, rows, opts)
-    assert "lift_min_hold" not in json.loads(manifest.read_text())["inputs"]
-    opts.lift_min_hold = 0.5  # the Barrett hand's own bar, given: nothing to redo
+    assert option not in json.loads(manifest.read_text())["inputs"]
+    setattr(opts, option, first)  # the Barrett hand's own value, given: nothing to redo
     res = table.build_table(tmp_path, rows, opts)
     assert [log.status for log in res[0].logs] == ["skipped"] * 4
-    opts.lift_min_hold = 0.8
+    setattr(opts, option, other)
     res = table.build_table(tmp_path, rows, opts)
     assert [log.status for log in res[0].logs] == ["skipped", "redone", "redone", "redone"]
-    assert json.loads(manifest.read_text())["inputs"]["lift_min_hold"] == 0.8
-    assert bars == [0.5, 0.8]  # the hand's bar is resolved before the fit
-    icub = table.resolve_rows("icub_cuboid")[0]
-    opts.lift_min_hold = None
-    assert opts.lift_min_hold_for(icub) == 0.75 and opts.lift_min_hold_for(rows[0]) == 0.5
+    assert json.loads(manifest.read_text())["inputs"][option] == other
+    assert seen == [first, other]  # the hand's value is resolved before the fit
+    resolve = getattr(opts, f"{option}_for")
+    setattr(opts, option, None)
+    assert resolve(table.resolve_rows("icub_cuboid")[0]) == icub and resolve(rows[0]) == first
+    setattr(opts, option, other)
+    flag = "--" + option.replace("_", "-")
+    assert f"{flag} {other}" in table.command_line(rows, opts)
+    args = cli.build_parser().parse_args(["table", flag, str(other)])
+    assert getattr(table.options_from_args(args), option) == other
+    assert getattr(cli.build_parser().parse_args(["table"]), option) is None
+    with pytest.raises(SystemExit):
+        cli.build_parser().parse_args(["table", flag, bad])
+
+
+def test_the_icub_rows_record_their_contact_geometry():
     # The iCub rows' steps record the convex contact geometry, the Barrett rows' nothing new.
+    icub, barrett = table.resolve_rows("icub_cuboid")[0], table.resolve_rows(ROW)[0]
     assert table._contact_geometry(icub) == {
         "object_collision": "convex",
         "convex_bound_tolerance": 1e-4,
         "lift_body_tolerance": 1e-4,
     }
-    assert table._contact_geometry(rows[0]) == {}
-    opts.lift_min_hold = 0.8
-    assert "--lift-min-hold 0.8" in table.command_line(rows, opts)
-    args = cli.build_parser().parse_args(["table", "--lift-min-hold", "0.8"])
-    assert table.options_from_args(args).lift_min_hold == 0.8
-    assert cli.build_parser().parse_args(["table"]).lift_min_hold is None
-
-
-def test_the_lift_rounds_are_a_fit_input_only_when_not_the_first(tmp_path, monkeypatch):
-    # Fits made before the rounds were an option (all with one) stay valid; more redo them.
-    rounds = _fake_steps(monkeypatch, "lift_rounds")
-    rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
-    opts.lift_prune_queries = 10
-    manifest = tmp_path / "state" / f"{ROW}.fit.json"
-    table.build_table(tmp_path, rows, opts)
-    assert "lift_rounds" not in json.loads(manifest.read_text())["inputs"]
-    opts.lift_rounds = 1  # the Barrett hand's own rounds, given: nothing to redo
-    res = table.build_table(tmp_path, rows, opts)
-    assert [log.status for log in res[0].logs] == ["skipped"] * 4
-    opts.lift_rounds = 3
-    res = table.build_table(tmp_path, rows, opts)
-    assert [log.status for log in res[0].logs] == ["skipped", "redone", "redone", "redone"]
-    assert json.loads(manifest.read_text())["inputs"]["lift_rounds"] == 3
-    assert rounds == [1, 3]  # the hand's rounds are resolved before the fit
-    icub = table.resolve_rows("icub_cylinder")[0]
-    opts.lift_rounds = None
-    assert opts.lift_rounds_for(icub) == 2 and opts.lift_rounds_for(rows[0]) == 1
-    opts.lift_rounds = 3
-    assert "--lift-rounds 3" in table.command_line(rows, opts)
-    args = cli.build_parser().parse_args(["table", "--lift-rounds", "3"])
-    assert table.options_from_args(args).lift_rounds == 3
-    assert cli.build_parser().parse_args(["table"]).lift_rounds is None
-    for bad in ("0", "two"):
-        with pytest.raises(SystemExit):
-            cli.build_parser().parse_args(["table", "--lift-rounds", bad])
+    assert table._contact_geometry(barrett) == {}
