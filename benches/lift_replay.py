@@ -124,45 +124,42 @@ class TrialLift(ev.LiftTest):
         sub_steps: int = 1,
         decomposition_threshold: float | None = None,
         max_hulls: int = 32,
+        variant: dict | None = None,
         **kw,
     ) -> None:
+        # Read by _build, which the base class calls before returning.
+        self.sub_steps = int(sub_steps)
+        self.variant = variant or {}
         super().__init__(executor, **kw)
-        pb, cid = self.pb, self.cid
         if grip not in ("position", "stall", "spring"):
             raise ValueError(f"grip must be 'position', 'stall' or 'spring', not {grip!r}")
         self.grip, self.grip_velocity = grip, float(grip_velocity)
         self.grip_stiffness, self.grip_damping = float(grip_stiffness), float(grip_damping)
         self.grip_ramp, self.settle_hold = float(grip_ramp), float(settle_hold)
-        self.sub_steps = int(sub_steps)
         self.motor_force = self.effort / self.sub_steps
+        if decomposition_threshold is not None:  # the free body of every later test
+            self.hulls = ev.free_object_hulls(
+                executor, self.erode, decomposition_threshold, max_hulls
+            )
+
+    def _build(self) -> None:
+        # Every test's world is new: the trial's engine options and the variant's dynamics
+        # go into each.
+        super()._build()
         if self.sub_steps > 1:
-            pb.setPhysicsEngineParameter(numSubSteps=self.sub_steps, physicsClientId=cid)
-        if decomposition_threshold is not None:  # rebuild the free body, same dynamics
-            info = pb.getDynamicsInfo(self.body, -1, physicsClientId=cid)
-            pb.removeBody(self.body, physicsClientId=cid)
-            self.body, self.com = ev.free_object_body(
-                executor, self.mass, self.erode, decomposition_threshold, max_hulls
-            )
-            pb.changeDynamics(
-                self.body,
-                -1,
-                lateralFriction=info[1],
-                rollingFriction=info[6],
-                spinningFriction=info[7],
-                physicsClientId=cid,
-            )
-            self._park()
+            self.pb.setPhysicsEngineParameter(numSubSteps=self.sub_steps, physicsClientId=self.cid)
+        apply_variant(self.pb, self.cid, self.hand_id, self.body, self.variant)
 
     def run(self, q: np.ndarray) -> bool:
-        pb, cid, sc = self.pb, self.cid, self.ex.scene
+        pb, cid = self.pb, self.cid
         hand = self.ex.hand
         target = np.where(self.closing, np.minimum(q + self.squeeze, hand.upper), q)
         self.present(q)
         spring = self.grip == "spring"
-        for j, tq, fe, c in zip(sc._jidx, target, self.motor_force, self.closing, strict=True):
+        for j, tq, fe, c in zip(self._jidx, target, self.motor_force, self.closing, strict=True):
             if c and self.grip != "position":
                 pb.setJointMotorControl2(
-                    sc.hand_id,
+                    self.hand_id,
                     j,
                     pb.VELOCITY_CONTROL,
                     targetVelocity=0.0 if spring else self.grip_velocity,
@@ -171,7 +168,7 @@ class TrialLift(ev.LiftTest):
                 )
             else:
                 pb.setJointMotorControl2(
-                    sc.hand_id,
+                    self.hand_id,
                     j,
                     pb.POSITION_CONTROL,
                     targetPosition=float(tq),
@@ -179,7 +176,7 @@ class TrialLift(ev.LiftTest):
                     maxVelocity=self.max_velocity,
                     physicsClientId=cid,
                 )
-        cj = [j for j, c in zip(sc._jidx, self.closing, strict=True) if c]
+        cj = [j for j, c in zip(self._jidx, self.closing, strict=True) if c]
         q0, tq, fe = q[self.closing], target[self.closing], self.effort[self.closing]
         ramp = max(1, round(self.grip_ramp / self.dt))
         k = [0]
@@ -187,11 +184,11 @@ class TrialLift(ev.LiftTest):
         def step() -> None:
             if spring:
                 s = min(1.0, k[0] / ramp)
-                st = pb.getJointStates(sc.hand_id, cj, physicsClientId=cid)
+                st = pb.getJointStates(self.hand_id, cj, physicsClientId=cid)
                 qq, qd = np.array([x[0] for x in st]), np.array([x[1] for x in st])
                 tau = self.grip_stiffness * (q0 + s * (tq - q0) - qq) - self.grip_damping * qd
                 pb.setJointMotorControlArray(
-                    sc.hand_id,
+                    self.hand_id,
                     cj,
                     pb.TORQUE_CONTROL,
                     forces=np.clip(tau, -fe, fe).tolist(),
@@ -200,31 +197,25 @@ class TrialLift(ev.LiftTest):
                 k[0] += 1
             pb.stepSimulation(physicsClientId=cid)
 
-        ok = True
-        try:
-            pb.setGravity(0, 0, 0, physicsClientId=cid)
-            hold = round(self.settle_hold / self.dt)
-            fix = None
-            if hold > 0:
-                fix = pb.createConstraint(
-                    self.body,
-                    -1,
-                    -1,
-                    -1,
-                    pb.JOINT_FIXED,
-                    [0, 0, 0],
-                    [0, 0, 0],
-                    self.com.tolist(),
-                    physicsClientId=cid,
-                )
-            for i in range(hold + self.settle_steps):
-                if i == hold and fix is not None:
-                    pb.removeConstraint(fix, physicsClientId=cid)
-                step()
-            ok = self.gravity_phases(step)
-        finally:
-            self.release(q)
-        return ok
+        hold = round(self.settle_hold / self.dt)
+        fix = None
+        if hold > 0:
+            fix = pb.createConstraint(
+                self.body,
+                -1,
+                -1,
+                -1,
+                pb.JOINT_FIXED,
+                [0, 0, 0],
+                [0, 0, 0],
+                self.com.tolist(),
+                physicsClientId=cid,
+            )
+        for i in range(hold + self.settle_steps):
+            if i == hold and fix is not None:
+                pb.removeConstraint(fix, physicsClientId=cid)
+            step()
+        return self.gravity_phases(step)
 
 
 class DiagLift(TrialLift):
@@ -238,15 +229,15 @@ class DiagLift(TrialLift):
 
     def _contacts(self) -> tuple[list[str], float]:
         pb, sc = self.pb, self.ex.scene
-        cps = pb.getContactPoints(sc.hand_id, self.body, physicsClientId=self.cid)
+        cps = pb.getContactPoints(self.hand_id, self.body, physicsClientId=self.cid)
         links = sorted({sc._link_name.get(c[3], str(c[3])) for c in cps})
         return links, round(sum(c[9] for c in cps), 2)
 
     def present(self, q: np.ndarray) -> None:
         super().present(q)
-        pb, sc = self.pb, self.ex.scene
+        pb = self.pb
         pb.performCollisionDetection(physicsClientId=self.cid)
-        cps = pb.getContactPoints(sc.hand_id, self.body, physicsClientId=self.cid)
+        cps = pb.getContactPoints(self.hand_id, self.body, physicsClientId=self.cid)
         self._start = {
             "contacts_start": len(cps),
             "raw_distance_start_mm": round(1e3 * min([c[8] for c in cps], default=np.nan), 2),
@@ -274,8 +265,11 @@ class DiagLift(TrialLift):
         return ok
 
 
-class ReplayLift(ev.LiftTest):
-    """:class:`graspgmm.evaluation.LiftTest` with the experimental options of this bench.
+class ReplayLift:
+    """The lift test of 12 Dec with the experimental options of this bench. It runs in the
+    kinematic scene's own PyBullet world, as the evaluator's did until 18 Dec (since then
+    :class:`graspgmm.evaluation.LiftTest` builds a fresh world per test, so that a verdict does
+    not depend on the tests run before it).
 
     With every option at its default this is the evaluator's protocol (PyBullet's collision
     margins, the URDF's joint damping, 0.5 s squeeze, position targets ``squeeze`` rad past
@@ -364,6 +358,46 @@ class ReplayLift(ev.LiftTest):
         pb.setPhysicsEngineParameter(
             fixedTimeStep=self.dt, numSolverIterations=int(solver_iterations), physicsClientId=cid
         )
+
+    def _park(self) -> None:
+        # Out of the way and out of every collision while the kinematic scene runs.
+        pb = self.pb
+        pb.setCollisionFilterGroupMask(self.body, -1, 0, 0, physicsClientId=self.cid)
+        pb.resetBasePositionAndOrientation(
+            self.body, [0, 0, 100.0], [0, 0, 0, 1], physicsClientId=self.cid
+        )
+        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
+
+    def present(self, q: np.ndarray) -> None:
+        """The free object where the scene's object is, and the only one the hand touches."""
+        pb, cid, sc = self.pb, self.cid, self.ex.scene
+        pb.setCollisionFilterGroupMask(sc.object_id, -1, 0, 0, physicsClientId=cid)
+        pb.setCollisionFilterGroupMask(self.body, -1, 1, 1, physicsClientId=cid)
+        sc.set_joints(q)
+        pb.resetBasePositionAndOrientation(
+            self.body, self.com.tolist(), [0, 0, 0, 1], physicsClientId=cid
+        )
+        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+
+    def release(self, q: np.ndarray) -> None:
+        """Back to the kinematic scene: no gravity, motors off, the scene's object collidable,
+        the free object parked, the hand at joints ``q``."""
+        pb, cid, sc = self.pb, self.cid, self.ex.scene
+        pb.setGravity(0, 0, 0, physicsClientId=cid)
+        pb.setJointMotorControlArray(
+            sc.hand_id,
+            sc._jidx,
+            pb.VELOCITY_CONTROL,
+            targetVelocities=[0.0] * len(sc._jidx),
+            forces=[0.0] * len(sc._jidx),
+            physicsClientId=cid,
+        )
+        pb.setCollisionFilterGroupMask(sc.object_id, -1, 1, 1, physicsClientId=cid)
+        self._park()
+        sc.set_joints(q)
+
+    # The evaluator's phases and criteria (they read pb, cid, body, steps and the bounds).
+    gravity_phases = ev.LiftTest.gravity_phases
 
     def _raw_distance(self, links: list[int]) -> float:
         # PyBullet's own (margin-padded) distance from these links to the free body.
@@ -475,6 +509,43 @@ class ReplayLift(ev.LiftTest):
         return ok
 
 
+def apply_variant(pb, cid: int, hand_id: int, body: int, var: dict) -> None:
+    """The variant's dynamics (``mu``, ``link_mass``, ``spinning_friction``,
+    ``rolling_friction``, ``link_inertia``, ``engine``, ``dynamics``, ``body_margin``) on the
+    hand ``hand_id`` and the free object ``body`` of PyBullet client ``cid``."""
+    if "mu" in var:
+        for li in [-1, *range(pb.getNumJoints(hand_id, physicsClientId=cid))]:
+            pb.changeDynamics(hand_id, li, lateralFriction=var["mu"], physicsClientId=cid)
+        pb.changeDynamics(body, -1, lateralFriction=var["mu"], physicsClientId=cid)
+    if "link_mass" in var:  # every hand link (not the fixed base)
+        for li in range(pb.getNumJoints(hand_id, physicsClientId=cid)):
+            pb.changeDynamics(hand_id, li, mass=var["link_mass"], physicsClientId=cid)
+    for key, arg in (
+        ("spinning_friction", "spinningFriction"),
+        ("rolling_friction", "rollingFriction"),
+    ):
+        if key in var:  # hand links and the free object
+            for li in [-1, *range(pb.getNumJoints(hand_id, physicsClientId=cid))]:
+                pb.changeDynamics(hand_id, li, **{arg: var[key]}, physicsClientId=cid)
+            pb.changeDynamics(body, -1, **{arg: var[key]}, physicsClientId=cid)
+    if "link_inertia" in var:  # every hand link: principal inertia (kg m^2), like armature
+        for li in range(pb.getNumJoints(hand_id, physicsClientId=cid)):
+            pb.changeDynamics(
+                hand_id,
+                li,
+                localInertiaDiagonal=[var["link_inertia"]] * 3,
+                physicsClientId=cid,
+            )
+    if "engine" in var:  # PyBullet setPhysicsEngineParameter options
+        pb.setPhysicsEngineParameter(**var["engine"], physicsClientId=cid)
+    if "dynamics" in var:  # PyBullet changeDynamics options, hand links and free object
+        for li in [-1, *range(pb.getNumJoints(hand_id, physicsClientId=cid))]:
+            pb.changeDynamics(hand_id, li, **var["dynamics"], physicsClientId=cid)
+        pb.changeDynamics(body, -1, **var["dynamics"], physicsClientId=cid)
+    if "body_margin" in var:
+        pb.changeDynamics(body, -1, collisionMargin=var["body_margin"], physicsClientId=cid)
+
+
 def epsilon_quarters(ds: GraspDataset, grasps: int, seed: int = 0) -> dict[str, np.ndarray]:
     """``grasps`` indices drawn at random from the lowest and then the highest quarter of ε."""
     order = np.argsort(ds.epsilon)
@@ -500,44 +571,14 @@ def replay(data: Path, grasps: int, variants: list[dict], by_epsilon: bool = Fal
         ex = ev.Executor(spec)  # fresh: the variants change the hand's dynamics
         if var.get("evaluator"):  # graspgmm.evaluation.LiftTest, itself when no trial keys
             trial = {k: var[k] for k in TRIAL_KEYS if k in var}
-            cls = DiagLift if var.get("diag") else TrialLift if trial else ev.LiftTest
-            lt = cls(ex, **{k: var[k] for k in EVALUATOR_KEYS if k in var}, **trial)
+            cls = DiagLift if var.get("diag") else TrialLift
+            evaluator = {k: var[k] for k in EVALUATOR_KEYS if k in var}
+            # The variant's dynamics go into every test's world (TrialLift._build).
+            lt = cls(ex, **evaluator, **trial, variant=var)
         else:
             lt = ReplayLift(ex, **{k: var[k] for k in LIFT_KEYS if k in var})
-        pb, cid = lt.pb, lt.cid
-        if "mu" in var:
-            for li in [-1, *range(pb.getNumJoints(ex.scene.hand_id, physicsClientId=cid))]:
-                pb.changeDynamics(
-                    ex.scene.hand_id, li, lateralFriction=var["mu"], physicsClientId=cid
-                )
-            pb.changeDynamics(lt.body, -1, lateralFriction=var["mu"], physicsClientId=cid)
-        if "link_mass" in var:  # every hand link (not the fixed base)
-            for li in range(pb.getNumJoints(ex.scene.hand_id, physicsClientId=cid)):
-                pb.changeDynamics(ex.scene.hand_id, li, mass=var["link_mass"], physicsClientId=cid)
-        for key, arg in (
-            ("spinning_friction", "spinningFriction"),
-            ("rolling_friction", "rollingFriction"),
-        ):
-            if key in var:  # hand links and the free object
-                for li in [-1, *range(pb.getNumJoints(ex.scene.hand_id, physicsClientId=cid))]:
-                    pb.changeDynamics(ex.scene.hand_id, li, **{arg: var[key]}, physicsClientId=cid)
-                pb.changeDynamics(lt.body, -1, **{arg: var[key]}, physicsClientId=cid)
-        if "link_inertia" in var:  # every hand link: principal inertia (kg m^2), like armature
-            for li in range(pb.getNumJoints(ex.scene.hand_id, physicsClientId=cid)):
-                pb.changeDynamics(
-                    ex.scene.hand_id,
-                    li,
-                    localInertiaDiagonal=[var["link_inertia"]] * 3,
-                    physicsClientId=cid,
-                )
-        if "engine" in var:  # PyBullet setPhysicsEngineParameter options
-            pb.setPhysicsEngineParameter(**var["engine"], physicsClientId=cid)
-        if "dynamics" in var:  # PyBullet changeDynamics options, hand links and free object
-            for li in [-1, *range(pb.getNumJoints(ex.scene.hand_id, physicsClientId=cid))]:
-                pb.changeDynamics(ex.scene.hand_id, li, **var["dynamics"], physicsClientId=cid)
-            pb.changeDynamics(lt.body, -1, **var["dynamics"], physicsClientId=cid)
-        if "body_margin" in var:
-            pb.changeDynamics(lt.body, -1, collisionMargin=var["body_margin"], physicsClientId=cid)
+        if not var.get("evaluator"):  # the scene's own world: its hand, once
+            apply_variant(lt.pb, lt.cid, ex.scene.hand_id, lt.body, var)
         held = tried = 0
         for i in idx:
             res, q = ex.execute(ds.hand_pose[i], ds.joints[i])
@@ -570,6 +611,8 @@ def replay(data: Path, grasps: int, variants: list[dict], by_epsilon: bool = Fal
             eps = ds.epsilon[idx]
             summaries[-1].update(group=group, epsilon=[float(eps.min()), float(eps.max())])
         print(json.dumps(summaries[-1]), flush=True)
+        if isinstance(lt, ev.LiftTest):
+            lt.close()
         ex.scene.close()
     return summaries
 

@@ -293,7 +293,7 @@ def test_lift_holds_training_grasps_and_leaves_the_scene_intact(trained, executo
     assert max(held) == 1.0
     # The contacts are compliant (fingertip pads): on the free object and every hand link.
     pb, lt = executor.lift.pb, executor.lift
-    for body, link in [(lt.body, -1), (executor.scene.hand_id, -1), (executor.scene.hand_id, 0)]:
+    for body, link in [(lt.body, -1), (lt.hand_id, -1), (lt.hand_id, 0)]:
         info = pb.getDynamicsInfo(body, link, physicsClientId=lt.cid)
         assert info[8:10] == pytest.approx(
             (DEFAULT_LIFT_CONTACT_DAMPING, DEFAULT_LIFT_CONTACT_STIFFNESS)
@@ -315,6 +315,26 @@ def test_lift_holds_training_grasps_and_leaves_the_scene_intact(trained, executo
     inside[:3] = executor.obj.center_of_mass
     res, _ = executor.execute(inside, ds.joints[0], lift=True)
     assert res["lift"] == 0.0
+
+
+def test_a_lift_verdict_does_not_depend_on_the_tests_before(trained, executor):
+    # Each test builds its own world: the same grasp, before and after other lift tests and
+    # in another executor, settles and moves the same, phase by phase.
+    _, _, ds, _ = trained
+
+    def phases(ex, i):
+        _, q = ex.execute(ds.hand_pose[i], ds.joints[i])
+        record: list = []
+        ex.lift.run(q, record)
+        return record
+
+    first = phases(executor, 0)
+    phases(executor, 1), phases(executor, 2)
+    assert phases(executor, 0) == first and len(first) > 0
+    other = Executor(executor.spec)
+    assert phases(other, 0) == first
+    other.lift.close()
+    other.scene.close()
 
 
 def test_success_scores_feed_choose_k(trained):

@@ -356,7 +356,9 @@ def test_a_lift_option_is_a_fit_input_only_when_not_the_first(
     opts.lift_prune_queries = 10
     manifest = tmp_path / "state" / f"{ROW}.fit.json"
     table.build_table(tmp_path, rows, opts)
-    assert option not in json.loads(manifest.read_text())["inputs"]
+    inputs = json.loads(manifest.read_text())["inputs"]
+    assert option not in inputs
+    assert inputs["lift_world"] == "fresh per test"  # the fit lift-tests grasps
     setattr(opts, option, first)  # the Barrett hand's own value, given: nothing to redo
     res = table.build_table(tmp_path, rows, opts)
     assert [log.status for log in res[0].logs] == ["skipped"] * 4

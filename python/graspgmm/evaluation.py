@@ -584,46 +584,31 @@ def _eroded(hull, d: float):
 LIFT_HULL_TOLERANCE = 1e-4
 
 
-def free_object_body(
-    executor: Executor,
-    mass: float,
-    erode: float | None,
-    threshold: float = 0.05,
-    max_hulls: int = 32,
-) -> tuple[int, np.ndarray]:
-    """The executor's object as a free body of ``mass`` (kg) in its PyBullet scene.
-
-    Its collision shape is the object's convex hull, or its convex decomposition when it is
-    concave (``graspgmm.objects.convex_decomposition``), about its centre of mass.
+def free_object_hulls(
+    executor: Executor, erode: float | None, threshold: float = 0.05, max_hulls: int = 32
+) -> list:
+    """The convex pieces of the executor's object as a free body: its convex hull, or its
+    convex decomposition when it is concave (``graspgmm.objects.convex_decomposition``).
 
     Parameters
     ----------
     executor : Executor
-    mass : float
     erode : float or None
-        Shrink every hull inwards by this much (m) and remove the body's collision margin, so
-        that fingers padded by ``erode`` start at geometric contact rather than inside; None
-        keeps the hulls and PyBullet's default margin.
+        Shrink every hull inwards by this much (m), so that fingers padded by ``erode`` start
+        at geometric contact rather than inside; None keeps the hulls.
     threshold, max_hulls : float, int
         CoACD parameters of a concave object's decomposition
         (``graspgmm.objects.convex_decomposition``'s defaults).
 
     Returns
     -------
-    body : int
-        The PyBullet body id.
-    com : ndarray, shape (3,)
-        The centre of mass (object frame), the body's base position.
+    list of trimesh.Trimesh
+        In the object frame.
     """
-    import tempfile
-
-    import pybullet as pb
-    import trimesh
-
     from graspgmm.objects import convex_decomposition
     from graspgmm.simulation import coarse_hull
 
-    obj, cid = executor.obj, executor.scene._cid
+    obj = executor.obj
     mesh = obj.mesh
     convex = mesh.volume >= 0.99 * mesh.convex_hull.volume
     hulls = (
@@ -637,7 +622,54 @@ def free_object_body(
             # Moving the planes in splits every vertex where more than three facets meet
             # (800 vertices became 3,170 on the iCub superquadrics): coarsen once more.
             hulls = [coarse_hull(h, LIFT_HULL_TOLERANCE) for h in hulls]
-    com = np.asarray(obj.center_of_mass, dtype=float)
+    return hulls
+
+
+def free_object_body(
+    executor: Executor,
+    mass: float,
+    erode: float | None,
+    threshold: float = 0.05,
+    max_hulls: int = 32,
+    *,
+    cid: int | None = None,
+    hulls: list | None = None,
+) -> tuple[int, np.ndarray]:
+    """The executor's object as a free body of ``mass`` (kg) in a PyBullet client.
+
+    Its collision shape is :func:`free_object_hulls` as one compound, about its centre of mass.
+
+    Parameters
+    ----------
+    executor : Executor
+    mass : float
+    erode : float or None
+        As in :func:`free_object_hulls`; the body's collision margin is also removed (None
+        keeps PyBullet's default margin).
+    threshold, max_hulls : float, int
+        As in :func:`free_object_hulls`.
+    cid : int, optional
+        The PyBullet client; default the executor's scene's.
+    hulls : list of trimesh.Trimesh, optional
+        :func:`free_object_hulls` computed before (then ``threshold`` and ``max_hulls`` are
+        not used).
+
+    Returns
+    -------
+    body : int
+        The PyBullet body id.
+    com : ndarray, shape (3,)
+        The centre of mass (object frame), the body's base position.
+    """
+    import tempfile
+
+    import pybullet as pb
+    import trimesh
+
+    cid = executor.scene._cid if cid is None else cid
+    if hulls is None:
+        hulls = free_object_hulls(executor, erode, threshold, max_hulls)
+    com = np.asarray(executor.obj.center_of_mass, dtype=float)
     # PyBullet's compound shapes take mesh files, not vertex lists; it reads them at once.
     with tempfile.TemporaryDirectory(prefix="graspgmm-lift-") as tmp:
         files = []
@@ -660,7 +692,7 @@ def free_object_body(
 
 
 class LiftTest:
-    """A physical lift test in the scene's PyBullet client (not in the paper).
+    """A physical lift test of the scene's grasp (not in the paper).
 
     The object becomes a free rigid body of mass ``mass`` (its convex hull when the mesh is
     convex to 1%, else its CoACD decomposition, as one compound shape), friction ``mu`` (the
@@ -692,9 +724,15 @@ class LiftTest:
     settled pose. The parameters and the replay measurements behind them:
     docs/evaluation.md (lift test).
 
-    The static object of :class:`Scene` takes part in no collision during the test (its
-    collision mask is restored afterwards), so the other queries are unaffected; the hand's
-    dynamics parameters changed here play no part in the kinematic scene.
+    Every test runs in a world of its own, built afresh (:meth:`present`): the test's own
+    PyBullet client is reset, the hand loaded at the scene's palm pose and joints, and the
+    free object created. A grasp's verdict is then a function of the grasp alone. In one world
+    shared by successive tests it was not: Bullet's contact solver works through the contacts
+    in the order its broadphase keeps them, and that order depends on every earlier step, so
+    the same grasp settled differently after other tests (by tenths of a millimetre and degree
+    per phase), and marginal grasps held or fell depending on which worker had run which tests
+    before. The kinematic scene is not touched. Building the world costs about 50 ms for the
+    iCub hand (loading its meshes) and 2 ms for the Barrett hand, against 1-3 s of stepping.
     """
 
     def __init__(
@@ -723,68 +761,82 @@ class LiftTest:
         self.max_shift, self.max_angle = float(max_shift), float(max_angle_deg)
         self.steps, self.dt = round(seconds / dt), float(dt)
         self.settle_steps, self.max_velocity = round(settle / dt), float(max_velocity)
-        sc, cid = executor.scene, executor.scene._cid
-        self.cid = cid
-        margins = sc.margins()
+        self.link_inertia, self.max_torque = float(link_inertia), float(max_torque)
+        margins = executor.scene.margins()
         self.erode = max(v for k, v in margins.items() if k not in ("object", "hull"))
-        self.body, self.com = free_object_body(executor, self.mass, self.erode)
+        self.hulls = free_object_hulls(executor, self.erode)
+        self.com = np.asarray(executor.obj.center_of_mass, dtype=float)
         spec = executor.spec
         spin = float(spinning_friction)
         if spec.contact_model == "soft":
             spin = max(spin, (2.0 / 3.0) * spec.mu * spec.patch_radius)
-        fric = {
+        self.friction = {
             "lateralFriction": spec.mu,
             "spinningFriction": spin,
             "rollingFriction": float(rolling_friction),
         }
         if contact_stiffness is not None:  # None: PyBullet's rigid contacts
-            fric["contactStiffness"] = float(contact_stiffness)
-            fric["contactDamping"] = float(contact_damping)
-        pb.changeDynamics(self.body, -1, **fric, physicsClientId=cid)
-        for li in [-1, *range(pb.getNumJoints(sc.hand_id, physicsClientId=cid))]:
-            pb.changeDynamics(sc.hand_id, li, **fric, physicsClientId=cid)
-            if li >= 0:
-                inertia = pb.getDynamicsInfo(sc.hand_id, li, physicsClientId=cid)[2]
-                pb.changeDynamics(
-                    sc.hand_id,
-                    li,
-                    jointDamping=0.0,
-                    localInertiaDiagonal=np.maximum(inertia, link_inertia).tolist(),
-                    physicsClientId=cid,
-                )
-        self._park()
+            self.friction["contactStiffness"] = float(contact_stiffness)
+            self.friction["contactDamping"] = float(contact_damping)
         hand = executor.hand
         closing = {n for f in hand.fingers for st in f.stages for n in st.rates}
         self.closing = np.array([n in closing for n in hand.joint_names])
+        self.cid = pb.connect(pb.DIRECT)
+        try:
+            self._build()
+        except Exception:
+            pb.disconnect(self.cid)
+            raise
         self.effort = np.array(
-            [pb.getJointInfo(sc.hand_id, j, physicsClientId=cid)[10] for j in sc._jidx]
+            [pb.getJointInfo(self.hand_id, j, physicsClientId=self.cid)[10] for j in self._jidx]
         )
-        self.effort[self.effort <= 0] = max_torque
-        self.effort = np.minimum(self.effort, max_torque)
+        self.effort[self.effort <= 0] = self.max_torque
+        self.effort = np.minimum(self.effort, self.max_torque)
+
+    def _build(self) -> None:
+        """The test's world from scratch: the hand (base fixed) and the free object at rest."""
+        pb, cid = self.pb, self.cid
+        pb.resetSimulation(physicsClientId=cid)
         # Mesh-on-mesh grasps drift at PyBullet's default 240 Hz; 1 kHz with more solver
         # iterations holds most training grasps (see docs/evaluation.md).
         pb.setPhysicsEngineParameter(
             fixedTimeStep=self.dt, numSolverIterations=100, physicsClientId=cid
         )
+        pb.setGravity(0, 0, 0, physicsClientId=cid)
+        hand = self.ex.hand
+        self.hand_id = pb.loadURDF(str(hand.urdf_path), useFixedBase=True, physicsClientId=cid)
+        # The same URDF as the scene's hand: the same joint indices.
+        self._jidx = list(self.ex.scene._jidx)
+        self.body, _ = free_object_body(self.ex, self.mass, self.erode, cid=cid, hulls=self.hulls)
+        pb.changeDynamics(self.body, -1, **self.friction, physicsClientId=cid)
+        for li in [-1, *range(pb.getNumJoints(self.hand_id, physicsClientId=cid))]:
+            pb.changeDynamics(self.hand_id, li, **self.friction, physicsClientId=cid)
+            if li >= 0:
+                inertia = pb.getDynamicsInfo(self.hand_id, li, physicsClientId=cid)[2]
+                pb.changeDynamics(
+                    self.hand_id,
+                    li,
+                    jointDamping=0.0,
+                    localInertiaDiagonal=np.maximum(inertia, self.link_inertia).tolist(),
+                    physicsClientId=cid,
+                )
 
-    def _park(self) -> None:
-        # Out of the way and out of every collision while the kinematic scene runs.
-        pb = self.pb
-        pb.setCollisionFilterGroupMask(self.body, -1, 0, 0, physicsClientId=self.cid)
-        pb.resetBasePositionAndOrientation(
-            self.body, [0, 0, 100.0], [0, 0, 0, 1], physicsClientId=self.cid
-        )
-        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
+    def close(self) -> None:
+        """Disconnect the test's PyBullet client."""
+        if self.cid is not None:
+            self.pb.disconnect(self.cid)
+            self.cid = None
 
-    def run(self, q: np.ndarray) -> bool:
-        """Lift test of the hand as placed now, with closed joints ``q`` (n_all,)."""
-        pb, cid, sc = self.pb, self.cid, self.ex.scene
+    def run(self, q: np.ndarray, record: list | None = None) -> bool:
+        """Lift test of the hand as placed in the scene now, with closed joints ``q``
+        (n_all,); ``record`` as in :meth:`gravity_phases`."""
+        pb, cid = self.pb, self.cid
         hand = self.ex.hand
         target = np.where(self.closing, np.minimum(q + self.squeeze, hand.upper), q)
         self.present(q)
-        for j, tq, fe in zip(sc._jidx, target, self.effort, strict=True):
+        for j, tq, fe in zip(self._jidx, target, self.effort, strict=True):
             pb.setJointMotorControl2(
-                sc.hand_id,
+                self.hand_id,
                 j,
                 pb.POSITION_CONTROL,
                 targetPosition=float(tq),
@@ -792,36 +844,28 @@ class LiftTest:
                 maxVelocity=self.max_velocity,
                 physicsClientId=cid,
             )
-        ok = True
-        try:
-            # Squeeze without gravity first: the object settles into the closed hand; the
-            # motion under gravity is measured from that settled pose.
-            pb.setGravity(0, 0, 0, physicsClientId=cid)
-            for _ in range(self.settle_steps):
-                pb.stepSimulation(physicsClientId=cid)
-            ok = self.gravity_phases(lambda: pb.stepSimulation(physicsClientId=cid))
-        finally:
-            self.release(q)
-        return ok
+        # Squeeze without gravity first: the object settles into the closed hand; the motion
+        # under gravity is measured from that settled pose.
+        for _ in range(self.settle_steps):
+            pb.stepSimulation(physicsClientId=cid)
+        return self.gravity_phases(lambda: pb.stepSimulation(physicsClientId=cid), record)
 
     def present(self, q: np.ndarray) -> None:
-        """The free object where the scene's object is, at rest, and the only one the hand
-        (at joints ``q``) touches; :meth:`release` undoes it."""
+        """A fresh world (:meth:`_build`) with the hand where the scene's hand is, at joints
+        ``q``, and the free object where the scene's object is, at rest."""
         pb, cid, sc = self.pb, self.cid, self.ex.scene
-        pb.setCollisionFilterGroupMask(sc.object_id, -1, 0, 0, physicsClientId=cid)
-        pb.setCollisionFilterGroupMask(self.body, -1, 1, 1, physicsClientId=cid)
-        sc.set_joints(q)
-        pb.resetBasePositionAndOrientation(
-            self.body, self.com.tolist(), [0, 0, 0, 1], physicsClientId=cid
-        )
-        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+        self._build()
+        pos, orn = pb.getBasePositionAndOrientation(sc.hand_id, physicsClientId=sc._cid)
+        pb.resetBasePositionAndOrientation(self.hand_id, pos, orn, physicsClientId=cid)
+        for j, v in zip(self._jidx, q, strict=True):
+            pb.resetJointState(self.hand_id, j, float(v), physicsClientId=cid)
 
     def gravity_phases(self, step, record: list | None = None) -> bool:
         """Gravity along ±x, ±y, ±z for ``seconds`` each, from the object's pose now; whether
         it stayed within ``max_shift`` and ``max_angle_deg`` of that pose throughout.
 
         ``step()`` advances the simulation one ``dt``; ``record`` (if given) gets each phase's
-        ``[shift mm, angle deg]``. Gravity is left on: :meth:`release` turns it off.
+        ``[shift mm, angle deg]``.
         """
         pb, cid = self.pb, self.cid
         pos0, orn0 = pb.getBasePositionAndOrientation(self.body, physicsClientId=cid)
@@ -840,23 +884,6 @@ class LiftTest:
             if not (shift < self.max_shift and angle < self.max_angle):
                 return False
         return True
-
-    def release(self, q: np.ndarray) -> None:
-        """Back to the kinematic scene: no gravity, motors off, the scene's object collidable
-        again, the free object parked, the hand at joints ``q``."""
-        pb, cid, sc = self.pb, self.cid, self.ex.scene
-        pb.setGravity(0, 0, 0, physicsClientId=cid)
-        pb.setJointMotorControlArray(
-            sc.hand_id,
-            sc._jidx,
-            pb.VELOCITY_CONTROL,
-            targetVelocities=[0.0] * len(sc._jidx),
-            forces=[0.0] * len(sc._jidx),
-            physicsClientId=cid,
-        )
-        pb.setCollisionFilterGroupMask(sc.object_id, -1, 1, 1, physicsClientId=cid)
-        self._park()
-        sc.set_joints(q)  # the stepped joints: back to the kinematic state
 
 
 _EXECUTOR: Executor | None = None

@@ -934,6 +934,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
         # The iCub rows' fits execute grasps against the superquadric's convex shape since
         # 17 Dec (the concave mesh before): older fits are redone, the Barrett rows' are not.
         **_contact_geometry(row),
+        **({"lift_world": _LIFT_WORLD} if lift_prune else {}),
         "k_range": list(opts.k_range),
         "k_step": opts.k_step,
         "encoding": opts.encoding,
@@ -979,6 +980,7 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
             "check_geometry": bool(check),
             "graspgmm": graspgmm.__version__,
             **_contact_geometry(row),
+            **({"lift_world": _LIFT_WORLD} if min(opts.lift_queries, opts.queries) else {}),
         }
         step = _Step(state, row.name, name, target, eval_inputs)
         bar.set_description(f"{row.name}: {name}")
@@ -1008,6 +1010,10 @@ def _run_row(res, row, source, size, out, state, opts, check_supported, bar, log
 _FIRST_LIFT_BAR = 0.5
 #: Likewise the lift pruning's rounds (:data:`graspgmm.evaluation.DEFAULT_LIFT_ROUNDS`).
 _FIRST_LIFT_ROUNDS = 1
+#: Where a lift test runs, as a step input of the fits and evaluations that lift-test grasps:
+#: since 18 Dec a fresh world per test (:class:`graspgmm.evaluation.LiftTest`), so that a
+#: verdict no longer depends on the tests a worker ran before; steps made before are redone.
+_LIFT_WORLD = "fresh per test"
 
 
 def _contact_geometry(row: Row) -> dict:
