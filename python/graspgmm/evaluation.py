@@ -781,6 +781,8 @@ class LiftTest:
         hand = executor.hand
         closing = {n for f in hand.fingers for st in f.stages for n in st.rates}
         self.closing = np.array([n in closing for n in hand.joint_names])
+        # Every world loads the scene's URDF: the same joint indices.
+        self._jidx = list(executor.scene._jidx)
         self.cid = pb.connect(pb.DIRECT)
         try:
             self._build()
@@ -805,8 +807,6 @@ class LiftTest:
         pb.setGravity(0, 0, 0, physicsClientId=cid)
         hand = self.ex.hand
         self.hand_id = pb.loadURDF(str(hand.urdf_path), useFixedBase=True, physicsClientId=cid)
-        # The same URDF as the scene's hand: the same joint indices.
-        self._jidx = list(self.ex.scene._jidx)
         self.body, _ = free_object_body(self.ex, self.mass, self.erode, cid=cid, hulls=self.hulls)
         pb.changeDynamics(self.body, -1, **self.friction, physicsClientId=cid)
         for li in [-1, *range(pb.getNumJoints(self.hand_id, physicsClientId=cid))]:
