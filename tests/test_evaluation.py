@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from hypothesis import given
+from hypothesis import strategies as st
 from scipy import stats
 from scipy.spatial.transform import Rotation
 
@@ -25,6 +27,7 @@ from graspgmm.evaluation import (
     evaluate,
     hand_motion,
     perturb_hand_poses,
+    rate_interval,
     sample_queries,
     success_scores,
 )
@@ -205,6 +208,36 @@ def test_deterministic_and_independent_of_workers(trained):
         np.testing.assert_array_equal(a["per_query"][key], c["per_query"][key])
     d = evaluate(model_path, workers=1, queries=12, seed=6, progress=False)
     assert not np.array_equal(d["per_query"]["query_pose"], a["per_query"]["query_pose"])
+
+
+@given(st.integers(1, 5000).flatmap(lambda n: st.tuples(st.integers(0, n), st.just(n))))
+def test_rate_interval_is_the_wilson_score_interval(kn):
+    # Wilson (1927): (p + z²/2n ± z sqrt(p(1-p)/n + z²/4n²)) / (1 + z²/n), z = Φ⁻¹(0.975).
+    k, n = kn
+    p, z = k / n, stats.norm.ppf(0.975)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    centre = p + z * z / (2 * n)
+    lo, hi = rate_interval(k, n)
+    wilson = np.array([centre - half, centre + half]) / (1 + z * z / n)
+    np.testing.assert_allclose([lo, hi], wilson, rtol=1e-9, atol=1e-12)
+    assert 0.0 <= lo <= p <= hi <= 1.0
+
+
+def test_rate_interval_rejects_impossible_counts():
+    assert rate_interval(0, 0) is None
+    for k, n, conf in ((-1, 10, 0.95), (11, 10, 0.95), (5, 10, 1.0), (5, 10, 0.0)):
+        with pytest.raises(EvaluationError):
+            rate_interval(k, n, conf)
+
+
+def test_the_summary_carries_the_intervals_of_its_rates(trained):
+    model_path, *_ = trained
+    s = evaluate(model_path, queries=4, lift_queries=2, workers=1, progress=False)["summary"]
+    assert s["success_rate_ci95"] == rate_interval(round(4 * s["success_rate"]), 4)
+    for part in (s, s["baseline"]):
+        assert part["lift_rate_ci95"] == rate_interval(round(2 * part["lift_rate"]), 2)
+    plain = evaluate(model_path, queries=2, workers=1, progress=False)["summary"]
+    assert plain["lift_rate_ci95"] is None and plain["baseline"]["lift_rate_ci95"] is None
 
 
 def test_cli_json_has_every_field_and_report(trained, capfd, tmp_path):

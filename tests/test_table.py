@@ -196,6 +196,29 @@ def test_unavailable_rows_are_noted_without_work(tmp_path, monkeypatch):
     assert "(90%)" in md  # the paper's iCub cylinder success beside our empty cell
 
 
+def test_the_lift_column_carries_the_interval_of_the_checked_rate(tmp_path):
+    # An evaluation written before summaries had lift_rate_ci95: the table recomputes it from
+    # the rate and its queries (89 of 100: Wilson 81.4-93.7%).
+    from graspgmm.evaluation import rate_interval
+
+    (row,) = table.resolve_rows("icub_cylinder")
+    res = table.RowResult(
+        row,
+        summary={"lift_rate": 0.92, "lift_queries": 100, "queries": 3000},
+        checked={"lift_rate": 0.89, "lift_queries": 100},
+    )
+    (rec,) = table.table_records([res])
+    assert [rec["lift_rate_checked_ci95_low"], rec["lift_rate_checked_ci95_high"]] == (
+        rate_interval(89, 100)
+    )
+    md = table.render_markdown([res], _opts(tmp_path), check_supported=True)
+    extra = _md_tables(md)[1]
+    col = list(table.MD_EXTRA_COLUMNS).index("lift rate, off / on (95% interval of on)")
+    assert extra[2][col] == "92.0% / 89.0% (81–94%)"
+    (none,) = table.table_records([table.RowResult(row, summary={}, checked={})])
+    assert none["lift_rate_checked_ci95_low"] is None
+
+
 def test_resolve_rows():
     names = [r.name for r in table.resolve_rows("table")]
     assert names == [

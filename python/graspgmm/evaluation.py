@@ -86,6 +86,7 @@ __all__ = [
     "object_noise",
     "perturb_hand_poses",
     "planned_success",
+    "rate_interval",
     "rechoose_sigma",
     "run_cli",
     "sample_queries",
@@ -1105,6 +1106,38 @@ def _rate(x: np.ndarray) -> float:
     return float(np.mean(x))
 
 
+def rate_interval(successes: int, trials: int, confidence: float = 0.95) -> list[float] | None:
+    """Wilson score interval of a success rate, ``[low, high]`` (None for no trials).
+
+    A lift rate from 100 queries carries about ±5 points at 95% confidence, so a figure near a
+    target says little on its own; the Wilson interval (scipy's ``binomtest``) stays inside
+    [0, 1] and keeps its coverage at rates near 0 or 1, where the normal approximation fails.
+
+    Parameters
+    ----------
+    successes, trials : int
+        ``0 <= successes <= trials``.
+    confidence : float
+        In (0, 1).
+    """
+    from scipy.stats import binomtest
+
+    successes, trials = int(successes), int(trials)
+    if trials == 0:
+        return None
+    if not 0 <= successes <= trials:
+        raise EvaluationError(f"successes must be in 0..{trials}, got {successes}")
+    if not 0.0 < confidence < 1.0:
+        raise EvaluationError(f"confidence must be in (0, 1), got {confidence!r}")
+    ci = binomtest(successes, trials).proportion_ci(confidence, method="wilson")
+    return [float(ci.low), float(ci.high)]
+
+
+def _interval(x: np.ndarray) -> list[float] | None:
+    """:func:`rate_interval` of a boolean array (its True entries are the successes)."""
+    return rate_interval(int(np.count_nonzero(x)), len(x))
+
+
 #: Summary fields of :func:`_plan_summary` that open :func:`evaluate`'s summary, and those of
 #: the geometry check.
 _HEAD_FIELDS = (
@@ -1337,7 +1370,9 @@ def evaluate(
     pkey = (str(meta.get("hand")), str(meta.get("object")))
     summary = {
         **{k: ps[k] for k in _HEAD_FIELDS},
+        "success_rate_ci95": _interval(success(plan_nom)),
         "lift_rate": rate(plan_nom[:n_lift, col["lift"]] > 0) if n_lift else None,
+        "lift_rate_ci95": _interval(plan_nom[:n_lift, col["lift"]] > 0),
         "lift_queries": n_lift,
         "lift_mass_kg": float(lift_mass),
         "quality_train_mean": ps["quality_train_mean"],
@@ -1369,6 +1404,7 @@ def evaluate(
             if success(base_nom).any()
             else None,
             "lift_rate": rate(base_nom[:n_lift, col["lift"]] > 0) if n_lift else None,
+            "lift_rate_ci95": _interval(base_nom[:n_lift, col["lift"]] > 0),
             "plan_time_us": timing_stats(look_ns),
             "hand_motion": {
                 "position_median_m": float(np.median(bm_p)),
@@ -2265,6 +2301,11 @@ def _json_clean(x):
     return x
 
 
+def _ci(ci) -> str:
+    """`` (95% interval a–b%)``, or nothing for a missing interval (older results)."""
+    return "" if ci is None else f" (95% interval {100 * ci[0]:.1f}–{100 * ci[1]:.1f}%)"
+
+
 def _pct(x) -> str:
     return "–" if x is None else f"{100 * x:.1f}%"
 
@@ -2409,8 +2450,9 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
         f"{b['distinct_grasps']} distinct training grasps. "
         + (
             f"Lift test ({s['lift_queries']} queries, {s['lift_mass_kg']:g} kg, gravity along "
-            f"±x, ±y, ±z for 1 s each, < 2 cm and < 10°): planner {_pct(s['lift_rate'])}, "
-            f"baseline {_pct(b['lift_rate'])}."
+            f"±x, ±y, ±z for 1 s each, < 2 cm and < 10°): planner {_pct(s['lift_rate'])}"
+            f"{_ci(s.get('lift_rate_ci95'))}, baseline {_pct(b['lift_rate'])}"
+            f"{_ci(b.get('lift_rate_ci95'))}."
             if s["lift_queries"]
             else "Lift test: not run (--lift-queries 0)."
         ),

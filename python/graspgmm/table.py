@@ -141,7 +141,7 @@ MD_EXTRA_COLUMNS = (
     "check: fallbacks",
     "force-closure, off / on",
     "robust success, off / on",
-    "lift rate, off / on",
+    "lift rate, off / on (95% interval of on)",
     "baseline success / robust",
     "plan µs, Python call: off / on",
     "plan µs, core batch: off / on",
@@ -1045,8 +1045,26 @@ def _pct(x) -> str:
     return "–" if x is None else f"{100 * x:.1f}%"
 
 
+def _interval_pct(lo, hi) -> str:
+    """`` (81–94%)``, or nothing without an interval."""
+    return "" if lo is None else f" ({100 * lo:.0f}–{100 * hi:.0f}%)"
+
+
 def _num(x, fmt: str) -> str:
     return "–" if x is None else format(x, fmt)
+
+
+def _lift_interval(summary: dict) -> list:
+    """The Wilson 95% interval of a summary's lift rate, ``[low, high]``, or two Nones.
+
+    Recomputed from the rate and its queries, so evaluations written before the summaries
+    carried ``lift_rate_ci95`` get one too (the rate is a count over the queries)."""
+    from graspgmm.evaluation import rate_interval
+
+    rate, n = summary.get("lift_rate"), summary.get("lift_queries")
+    if rate is None or not n:
+        return [None, None]
+    return rate_interval(round(rate * n), n)
 
 
 def table_records(results: Sequence[RowResult]) -> list[dict]:
@@ -1059,6 +1077,7 @@ def table_records(results: Sequence[RowResult]) -> list[dict]:
         b = s.get("baseline") or {}
         p = PAPER_TABLE_I.get(r.row.paper) if r.row.paper else None
         t = s.get("plan_time_us") or {}
+        lift_lo, lift_hi = _lift_interval(c)
         rec = {
             "row": r.row.name,
             "robot": r.row.hand,
@@ -1084,6 +1103,8 @@ def table_records(results: Sequence[RowResult]) -> list[dict]:
             "robust_success": s.get("robust_success_rate"),
             "lift_rate": s.get("lift_rate"),
             "lift_rate_checked": c.get("lift_rate"),
+            "lift_rate_checked_ci95_low": lift_lo,
+            "lift_rate_checked_ci95_high": lift_hi,
             "lift_queries": s.get("lift_queries"),
             "success_checked": c.get("success_rate"),
             "collision_free_checked": c.get("collision_free_rate"),
@@ -1214,7 +1235,10 @@ def render_markdown(
                     _pct(rec["fallback_rate_checked"]),
                     f"{_pct(rec['force_closure'])} / {_pct(rec['force_closure_checked'])}",
                     f"{_pct(rec['robust_success'])} / {_pct(rec['robust_success_checked'])}",
-                    f"{_pct(rec['lift_rate'])} / {_pct(rec['lift_rate_checked'])}",
+                    f"{_pct(rec['lift_rate'])} / {_pct(rec['lift_rate_checked'])}"
+                    + _interval_pct(
+                        rec["lift_rate_checked_ci95_low"], rec["lift_rate_checked_ci95_high"]
+                    ),
                     f"{_pct(rec['baseline_success'])} / {_pct(rec['baseline_robust_success'])}",
                     f"{_num(rec['time_mean_us'], '.2f')} / "
                     f"{_num(rec['time_mean_us_checked'], '.2f')}",
