@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["fraction", "nonneg_int", "positive_float", "positive_int", "stall_checks"]
+__all__ = [
+    "fraction",
+    "int_range",
+    "nonneg_int",
+    "positive_float",
+    "positive_int",
+    "stall_checks",
+]
 
 
 def positive_int(text: str) -> int:
@@ -27,6 +34,24 @@ def nonneg_int(text: str) -> int:
     if v < 0:
         raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
     return v
+
+
+def int_range(lo: int, hi: int):
+    """The type of an integer in ``lo..hi`` (both included); its error states that range."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected an integer in {lo}..{hi}, got {text!r}"
+            ) from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"expected an integer in {lo}..{hi}, got {v}")
+        return v
+
+    parse.__name__ = f"int_range({lo}, {hi})"
+    return parse
 
 
 def positive_float(text: str) -> float:

@@ -1,9 +1,14 @@
 """Command-line interface: ``graspgmm <subcommand> ...``.
 
 Subcommands register themselves in :data:`SUBCOMMANDS` as ``name -> (help, add_arguments,
-handler)``; another module adds one with :func:`register`. Handlers return an exit code; errors
-that come from bad input (``ValueError`` and its subclasses: mesh, hand, dataset, generation
-errors) are printed as one line and exit with status 2.
+handler)``; another module adds one with :func:`register`. Handlers return an exit code.
+
+Every error a user can cause is one line on stderr, ``graspgmm <cmd>: error: ...``, and exit
+status 2 (:func:`main` is the one place that maps them): a bad option, the project's errors
+(:class:`graspgmm.GraspGmmError` and the ``ValueError`` subclasses of ``graspgmm``'s modules:
+mesh, hand, dataset, generation, output-path errors), an ``OSError`` on a file, and a missing
+optional extra (:class:`graspgmm.extras.MissingExtraError`). Any other exception is a bug and
+keeps its traceback. Each handler checks its extras and its output paths before any work.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from graspgmm.argtypes import nonneg_int as _nonneg_int
 from graspgmm.argtypes import positive_float as _positive_float
 from graspgmm.argtypes import positive_int as _positive_int
 from graspgmm.argtypes import stall_checks as _stall_checks
+from graspgmm.extras import MissingExtraError, extra_of, require
 
 __all__ = ["SUBCOMMANDS", "main", "register"]
 
@@ -129,6 +135,15 @@ def _generate_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _generate(args: argparse.Namespace) -> int:
+    require("sim")
+    if args.hand == "icub":
+        # cyipopt is only looked up: a cyipopt that is there but cannot load the system Ipopt
+        # gets generate_icub's installation instructions.
+        require("icub")
+    from graspgmm.generation.runner import check_outputs
+
+    check_outputs(args.out)
+
     from graspgmm import quality
     from graspgmm.generation import run
     from graspgmm.generation.lattice import LatticeTask
@@ -318,7 +333,23 @@ def _fit_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _check_fit_outputs(args: argparse.Namespace) -> None:
+    """The paths ``graspgmm fit`` writes, checked before it reads the data: the model file,
+    ``OUT.train.npz`` with ``--min-quality-quantile``, the ``--plots`` folder."""
+    from graspgmm.outputs import check_dir, check_file
+
+    check_file(args.out, "model file")
+    if args.min_quality_quantile:
+        check_file(Path(args.out).with_suffix(".train.npz"), "training set")
+    if args.plots is not None:
+        check_dir(args.plots, "plots folder")
+
+
 def _fit(args: argparse.Namespace) -> int:
+    # The geometry export (trimesh, scipy) and the success rule's simulator need the sim extra.
+    require("fit")
+    require("sim")
+    _check_fit_outputs(args)
     from graspgmm.fitting import DEFAULT_K_RANGE, DEFAULT_K_STEP, run_cli
 
     success = args.components == "success"
@@ -339,7 +370,6 @@ def _quality_filtered(data: Path, out: Path, quantile: float) -> Path:
 
     kept = GraspDataset.load(data).above_quality_quantile(quantile)
     path = Path(out).with_suffix(".train.npz")
-    path.parent.mkdir(parents=True, exist_ok=True)
     kept.save(path)
     qf = kept.metadata["quality_filter"]
     print(
@@ -386,7 +416,6 @@ def _fit_by_success(args: argparse.Namespace) -> int:
             lift_rounds=args.lift_rounds,
         )
     t_success = time.perf_counter() - t0 - t_sweep
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     model.save(args.out)
     masks = result.component_masks
     print("K  success  kept")
@@ -424,7 +453,9 @@ def _fit_by_success(args: argparse.Namespace) -> int:
         f"{t_success:.0f} s -> {args.out}"
     )
     if args.plots is not None:
-        Path(args.plots).mkdir(parents=True, exist_ok=True)
+        from graspgmm.outputs import make_dir
+
+        make_dir(args.plots)
         written = [plot_sweep(result.sweep, Path(args.plots) / "k_sweep.png", k)]
         written.append(
             plot_slice(model, result.features, Path(args.plots) / "slice_xy.png", seed=args.seed)
@@ -443,6 +474,8 @@ def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    require("sim")
+    require("fit")
     from graspgmm.evaluation import run_cli
 
     return run_cli(args)
@@ -463,6 +496,8 @@ def _demo_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    require("sim")
+    require("fit")
     from graspgmm.demo import run_cli
 
     return run_cli(args)
@@ -483,6 +518,8 @@ def _table_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _table(args: argparse.Namespace) -> int:
+    require("sim")
+    require("fit")
     from graspgmm.table import run_cli
 
     return run_cli(args)
@@ -498,10 +535,13 @@ register(
 
 def _bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch", type=_positive_int, default=200_000, help="plan_batch size")
-    p.add_argument("--seed", type=int, default=0, help="seed of the synthetic models and queries")
+    p.add_argument(
+        "--seed", type=_nonneg_int, default=0, help="seed of the synthetic models and queries"
+    )
 
 
 def _bench(args: argparse.Namespace) -> int:
+    require("bench")
     from graspgmm.bench import run
 
     run(batch_size=args.batch, seed=args.seed)
@@ -527,33 +567,141 @@ _EPILOGS = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argparse parser whose usage errors are one line (the usage stays in ``--help``)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+#: The extras each subcommand needs at the least (the handlers check the rest, e.g. icub).
+_NEEDS = {
+    "generate": ("sim",),
+    "fit": ("fit", "sim"),
+    "evaluate": ("sim", "fit"),
+    "table": ("sim", "fit"),
+    "demo": ("sim", "fit"),
+    "bench": ("bench",),
+}
+
+
+def _unavailable(name: str, exc: ImportError) -> Callable:
+    """The handler of a subcommand whose options could not be built without an extra."""
+
+    def handler(args: argparse.Namespace) -> int:
+        for extra in _NEEDS.get(name, ()):
+            require(extra)
+        raise exc  # not a module of an extra: a broken install, shown as it is
+
+    return handler
+
+
+def version() -> str:
+    """The installed distribution's version, else the package's ``__version__``."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("graspgmm")
+    except metadata.PackageNotFoundError:  # run from a source tree that was never installed
+        import graspgmm
+
+        return graspgmm.__version__
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every registered subcommand."""
-    parser = argparse.ArgumentParser(
+    """The top-level parser with every registered subcommand.
+
+    A subcommand whose options need a missing extra (``evaluate`` imports scipy to build them)
+    still appears; running it reports the extra to install.
+    """
+    parser = _Parser(
         prog="graspgmm",
         description="Real-time grasp planning for multi-fingered hands from a Gaussian mixture "
         "of stable grasps (Huang, El-Khoury, Li, Billard).",
     )
+    parser.add_argument("--version", action="version", version=f"graspgmm {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, (help_text, add_arguments, handler) in SUBCOMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text + _EPILOGS.get(name, ""))
-        add_arguments(p)
+        try:
+            add_arguments(p)
+        except ImportError as exc:  # the imports come first: no option was added yet
+            p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+            handler = _unavailable(name, exc)
         p.set_defaults(_handler=handler)
     return parser
 
 
+def _package_dir() -> Path:
+    return Path(__file__).resolve().parent
+
+
+def _raised_here(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised by a line of this package (not by numpy, scipy, ...)."""
+    tb = exc.__traceback__
+    last = None
+    while tb is not None:
+        last = tb
+        tb = tb.tb_next
+    if last is None:
+        return False
+    try:
+        Path(last.tb_frame.f_code.co_filename).resolve().relative_to(_package_dir())
+    except ValueError:
+        return False
+    return True
+
+
+def user_error(exc: BaseException) -> str | None:
+    """The one-line message of an error the user caused, or None for a bug.
+
+    User errors: :class:`graspgmm.extras.MissingExtraError` and an ``ImportError`` of an
+    extra's module; :class:`graspgmm.GraspGmmError`; a ``ValueError`` of a class defined in
+    this package, or a plain ``ValueError`` raised by its own code (a check); an ``OSError``
+    (a file that cannot be read or written). A ``ValueError`` raised inside a dependency, or
+    any other exception, is a bug and keeps its traceback.
+    """
+    import graspgmm
+
+    if isinstance(exc, MissingExtraError):
+        return str(exc)
+    if isinstance(exc, ImportError):
+        extra = extra_of(exc.name)
+        if extra is None:
+            return None
+        return f"{exc.name} cannot be imported ({exc}): pip install 'graspgmm[{extra}]'"
+    if isinstance(exc, OSError):
+        return str(exc)
+    if isinstance(exc, graspgmm.GraspGmmError):
+        return str(exc)
+    if isinstance(exc, ValueError):
+        module = type(exc).__module__
+        if module == "graspgmm" or module.startswith("graspgmm."):
+            return str(exc)
+        if type(exc) is ValueError and _raised_here(exc):
+            return str(exc)
+    return None
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split()) or "(no message)"
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; returns the exit code (2 on bad input)."""
+    """Run the CLI; returns the exit code (2 on bad input, with one line on stderr)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args._handler(args) or 0)
-    except ValueError as exc:  # our error classes all derive from ValueError
-        print(f"graspgmm {args.command}: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("interrupted; run the same command again to resume", file=sys.stderr)
         return 130
+    except Exception as exc:
+        message = user_error(exc)
+        if message is None:
+            raise
+        print(f"graspgmm {args.command}: error: {_one_line(message)}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -17,8 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+from graspgmm.outputs import write_bytes, write_text
+
 __all__ = [
     "FORMAT_VERSION",
+    "HAND_COLUMNS",
     "TIMING_EXTRAS",
     "DatasetError",
     "GraspDataset",
@@ -39,6 +42,25 @@ _ARRAYS = (
     "quality_q",
 )
 _EXTRA_PREFIX = "extra_"
+#: Built-in hand -> (output joints, number of joints): the columns of ``joints`` and
+#: ``joint_angles`` a dataset of that hand has. Written out rather than read from
+#: :func:`graspgmm.hands.get_hand`, which takes seconds for the iCub (a test checks they agree).
+HAND_COLUMNS: dict[str, tuple[tuple[str, ...], int]] = {
+    "barrett": (("bh_f1_spread",), 8),
+    "icub": (
+        (
+            "l_hand_thumb_rotation_joint",
+            "l_hand_thumb_proximal_joint",
+            "l_hand_thumb_distal_joint",
+            "l_hand_index_proximal_joint",
+            "l_hand_index_distal_joint",
+            "l_hand_medium_proximal_joint",
+            "l_hand_medium_distal_joint",
+            "l_hand_index_adduction_joint",
+        ),
+        11,
+    ),
+}
 #: Extras that measure the machine rather than the grasp (wall-clock and CPU seconds). They
 #: are kept in memory like any extra but saved beside the archive, in :func:`timings_path`,
 #: so that the archive itself is a function of the seed alone (byte-identical between runs).
@@ -182,6 +204,7 @@ class GraspDataset:
             _fail(f"metadata lacks {missing}")
         if len(self.metadata["output_joints"]) != self.joints.shape[1]:
             _fail("metadata output_joints does not match the joints columns")
+        self._check_hand_columns()
         try:
             json.dumps(self.metadata, allow_nan=False)
         except (TypeError, ValueError) as exc:
@@ -193,6 +216,24 @@ class GraspDataset:
                 _fail(f"extra {k!r} must be a finite (N,) array")
             extras[str(k)] = a
         self.extras = extras
+
+    def _check_hand_columns(self) -> None:
+        """A built-in hand's dataset has its joint columns, so that a file whose metadata names
+        one hand and whose arrays are another's is refused instead of fitted."""
+        hand = self.metadata["hand"]
+        if not isinstance(hand, str) or hand not in HAND_COLUMNS:
+            return  # another hand: nothing known to check against
+        outputs, n_all = HAND_COLUMNS[hand]
+        if tuple(self.metadata["output_joints"]) != outputs:
+            _fail(
+                f"metadata names the {hand!r} hand, whose output joints are {list(outputs)}, "
+                f"but output_joints is {list(self.metadata['output_joints'])}"
+            )
+        if self.joint_angles.shape[1] != n_all:
+            _fail(
+                f"metadata names the {hand!r} hand, which has {n_all} joints, but "
+                f"joint_angles has {self.joint_angles.shape[1]} columns"
+            )
 
     def __len__(self) -> int:
         return len(self.hand_pose)
@@ -315,29 +356,30 @@ class GraspDataset:
         }
         meta = json.dumps(self.metadata, sort_keys=True, allow_nan=False)
         arrays["metadata"] = np.array(meta)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
             for name, arr in arrays.items():
-                buf = io.BytesIO()
-                np.lib.format.write_array(buf, np.asarray(arr, order="C"), allow_pickle=False)
+                member = io.BytesIO()
+                np.lib.format.write_array(member, np.asarray(arr, order="C"), allow_pickle=False)
                 info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
                 info.compress_type = zipfile.ZIP_DEFLATED
                 info.external_attr = 0o644 << 16
-                zf.writestr(info, buf.getvalue())
+                zf.writestr(info, member.getvalue())
+        archive = buf.getvalue()
         side = timings_path(path)
+        # The sidecar first: a crash between the two renames leaves a stale sidecar, which the
+        # loader ignores (its hash is not the file's), never a dataset with wrong timings.
         if timing:
             doc = {
                 "dataset": path.name,
-                "dataset_sha256": hashlib.sha256(tmp.read_bytes()).hexdigest(),
+                "dataset_sha256": hashlib.sha256(archive).hexdigest(),
                 "summary": {k: _summary(v) for k, v in timing.items()},
                 "per_grasp": {k: v.tolist() for k, v in timing.items()},
             }
-            stmp = side.with_name(f".{side.name}.{os.getpid()}.tmp")
-            stmp.write_text(json.dumps(doc, indent=1, allow_nan=False))
-            os.replace(stmp, side)
+            write_text(side, json.dumps(doc, indent=1, allow_nan=False))
         else:
             side.unlink(missing_ok=True)
-        os.replace(tmp, path)
+        write_bytes(path, archive)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> GraspDataset:
@@ -345,6 +387,13 @@ class GraspDataset:
         path = Path(path)
         if not path.is_file():
             raise DatasetError(f"no dataset file at {path}")
+        # np.load guesses the format from the first bytes and calls anything it does not
+        # recognize pickled data; a dataset is always a zip archive of .npy members.
+        if not zipfile.is_zipfile(path):
+            raise DatasetError(
+                f"{path} is not a readable dataset archive: not an npz file (a zip archive of "
+                ".npy arrays, docs/dataset-format.md)"
+            )
         try:
             with np.load(path, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}

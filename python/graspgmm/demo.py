@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import re
 import time
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 import graspgmm
 
@@ -28,6 +28,8 @@ DEFAULT_OBJECT = "ashtray"
 
 def _sample_queries(obj, n: int, rng: np.random.Generator) -> np.ndarray:
     """Hand poses 3–50 cm outside the object's bounding sphere, orientation uniform on SO(3)."""
+    from scipy.spatial.transform import Rotation
+
     u = rng.normal(size=(n, 3))
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     radius = float(np.linalg.norm(obj.mesh.bounding_box.extents)) / 2
@@ -87,7 +89,8 @@ def run_demo(
     out_dir : path
         Folder for the dataset, model, figures and ``report.md``.
     object_name : str
-        Built-in object (see :func:`graspgmm.objects.load_object`).
+        Built-in object, or a mesh file in metres (see :func:`graspgmm.objects.load_object`);
+        the files are named after the object's name (a file's stem).
     candidates, queries : int
         Lattice candidates to simulate, random hand poses to plan.
     seed : int
@@ -100,20 +103,30 @@ def run_demo(
         :func:`graspgmm.fitting.choose_k` (K = 5..60 step 5).
     success_queries : int
         Queries per K with the success rule.
+
+    The model carries the hand and object geometry, as ``graspgmm fit``'s does, so that its
+    planner checks its placements (``Grasp.collision_free``, ``clearance``).
+
+    Raises
+    ------
+    graspgmm.outputs.OutputPathError
+        When ``out_dir`` is a file or its parent folder does not exist (checked first).
     """
     import os
+
+    from scipy.spatial.transform import Rotation
 
     from graspgmm import quality
     from graspgmm.evaluation import SUCCESS_SEED, fit_model_by_success
     from graspgmm.fitting import fit_dataset, plot_slice, plot_sweep
     from graspgmm.generation import run
     from graspgmm.generation.lattice import LatticeTask
+    from graspgmm.geometry import geometry_for_metadata
     from graspgmm.hands import get_hand
-    from graspgmm.objects import load_object
+    from graspgmm.outputs import check_dir, make_dir, write_text
     from graspgmm.simulation import Scene
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_dir(out_dir, "demo folder")
     t0 = time.perf_counter()
     task = LatticeTask(
         "barrett",
@@ -123,7 +136,10 @@ def run_demo(
         mu=quality.DEFAULT_MU,
         contact_model=quality.DEFAULT_CONTACT_MODEL,
     )
-    data_path = out / f"barrett_{object_name}.npz"
+    make_dir(out)
+    # A mesh path's stem, with anything a file name should not hold replaced.
+    label = re.sub(r"[^A-Za-z0-9_.-]", "_", task.object.name) or "object"
+    data_path = out / f"barrett_{label}.npz"
     ds = run(
         task,
         candidates,
@@ -131,11 +147,11 @@ def run_demo(
         seed,
         workers,
         progress=progress,
-        desc=f"generate {object_name}",
+        desc=f"generate {label}",
     )
     t_gen = time.perf_counter() - t0
     if len(ds) == 0:
-        raise ValueError(f"no force-closure grasp found on {object_name!r}; try more candidates")
+        raise ValueError(f"no force-closure grasp found on {label!r}; try more candidates")
 
     t1 = time.perf_counter()
     sha = hashlib.sha256(data_path.read_bytes()).hexdigest()
@@ -149,6 +165,9 @@ def run_demo(
         progress=progress,
         dataset_sha256=sha,
     )
+    # The geometry `graspgmm fit` attaches, so that the planner checks the placements.
+    fit.geometry = geometry_for_metadata(ds.metadata)
+    fit.model = fit.model_for(fit.k, fit.rule)
     model, k, rule, scores = fit.model, fit.k, fit.rule, {}
     if success:
         k, scores, model = fit_model_by_success(
@@ -168,7 +187,7 @@ def run_demo(
 
     planner = graspgmm.Planner.load(model_path)
     rng = np.random.default_rng(seed)
-    hand, obj = get_hand("barrett"), load_object(object_name)
+    hand, obj = get_hand("barrett"), task.object
     q = _sample_queries(obj, queries, rng)
     identity = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
     batch = planner.plan_batch(q, identity)
@@ -191,7 +210,7 @@ def run_demo(
 
     report = out / "report.md"
     lines = [
-        f"# graspgmm demo: Barrett hand, {object_name}",
+        f"# graspgmm demo: Barrett hand, {task.object.name}",
         "",
         f"Seed {seed}. Total time {time.perf_counter() - t0:.0f} s.",
         "",
@@ -247,18 +266,33 @@ def run_demo(
         *[f"| {r['query']} | {r['clearance_mm']:.1f} | {r['epsilon']:.4f} |" for r in shown],
         "",
     ]
-    report.write_text("\n".join(lines))
+    write_text(report, "\n".join(lines))
     return report
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", default="demo-out", help="output folder (default: demo-out)")
-    p.add_argument("--object", default=DEFAULT_OBJECT, help="built-in object (default: ashtray)")
+    """Arguments of ``graspgmm demo``."""
+    from graspgmm.argtypes import nonneg_int, positive_int
+
+    p.add_argument(
+        "--out",
+        default="demo-out",
+        help="output folder (default: demo-out; created if missing, its parent must exist)",
+    )
+    p.add_argument(
+        "--object",
+        default=DEFAULT_OBJECT,
+        metavar="NAME|PATH",
+        help="built-in object (default: ashtray) or a mesh file in metres",
+    )
     p.add_argument("--candidates", type=int, default=6000, help="lattice candidates (default 6000)")
     p.add_argument("--queries", type=int, default=2000, help="random hand poses to plan")
-    p.add_argument("--seed", type=int, default=0, help="seed of every stage")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="seed of every stage")
     p.add_argument(
-        "--workers", type=int, default=None, help="simulator processes (default: all cores)"
+        "--workers",
+        type=positive_int,
+        default=None,
+        help="simulator processes (default: all cores)",
     )
     p.add_argument(
         "--components",
@@ -276,8 +310,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_cli(args: argparse.Namespace) -> int:
+    """The ``graspgmm demo`` handler: checks the sizes and the output folder, then runs."""
+    from graspgmm.outputs import check_dir
+
     if args.candidates < 1 or args.queries < 1 or args.success_queries < 1:
         raise ValueError("--candidates, --queries and --success-queries must be positive")
+    check_dir(args.out, "demo folder")
     report = run_demo(
         args.out,
         object_name=args.object,

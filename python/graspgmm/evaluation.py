@@ -2318,7 +2318,8 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
     result : dict
         From :func:`evaluate`.
     out_dir : path
-        Created if missing.
+        Created if missing (not its parent). Each file is written through a unique temp name
+        and renamed, so a failed write leaves the previous file or none.
     renders : int
         Number of queries to render (initial pose beside the final grasp) into
         ``renders.png``; 0 for none.
@@ -2328,12 +2329,13 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
     list of Path
         The files written.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    import io
+
+    from graspgmm.outputs import check_dir, make_dir, write_text
+
+    out = make_dir(check_dir(out_dir, "report folder"))
     s, pq = result["summary"], result["per_query"]
-    written = []
-    (out / "results.json").write_text(json.dumps(_json_clean(s), indent=2) + "\n")
-    written.append(out / "results.json")
+    written = [write_text(out / "results.json", json.dumps(_json_clean(s), indent=2) + "\n")]
 
     n = s["queries"]
     header = ["query", "distance_m", *[f"query_{k}" for k in "x y z qx qy qz qw".split()]]
@@ -2345,7 +2347,7 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
         header += [f"{g}_{f}" for f in EXEC_FIELDS] + [f"{g}_success"]
     header += ["baseline_index", "baseline_time_us"]
     header += ["plan_motion_m", "plan_motion_deg", "baseline_motion_m", "baseline_motion_deg"]
-    with open(out / "results.csv", "w", newline="") as f:
+    with io.StringIO(newline="") as f:
         w = csv.writer(f)
         w.writerow(header)
         for i in range(n):
@@ -2363,7 +2365,7 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
             row += [int(pq["baseline_index"][i]), f"{pq['baseline_time_us'][i]:.3f}"]
             row += [f"{v:.6g}" for v in pq["motion"][i]]
             w.writerow(row)
-    written.append(out / "results.csv")
+        written.append(write_text(out / "results.csv", f.getvalue()))
 
     if renders > 0:
         written.append(_render(result, out / "renders.png", renders))
@@ -2465,8 +2467,7 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
         + ".",
         "",
     ]
-    (out / "report.md").write_text("\n".join(lines))
-    written.append(out / "report.md")
+    written.append(write_text(out / "report.md", "\n".join(lines)))
     return written
 
 
@@ -2511,6 +2512,8 @@ def _finite_nonneg(text: str) -> float:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``graspgmm evaluate``."""
+    from graspgmm.argtypes import int_range
+
     p.add_argument("model", type=Path, metavar="MODEL", help="model JSON (graspgmm fit)")
     p.add_argument(
         "--dataset",
@@ -2576,19 +2579,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--max-attempts",
-        type=positive_int,
+        type=int_range(1, 16),
         default=4,
         metavar="M",
-        help="tries per query when the planned placement collides (default 4, at most 16)",
+        help="tries per query when the planned placement collides (1..16, default 4)",
     )
     p.add_argument(
         "--backoff-steps",
-        type=nonneg_int,
+        type=int_range(0, 8),
         default=0,
         metavar="B",
         help="back-off repairs along the approach axis per try (default 0, at most 8)",
     )
-    p.add_argument("--out", type=Path, default=None, metavar="DIR", help="write the report")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write the report into DIR (created if missing; its parent must exist)",
+    )
     p.add_argument(
         "--renders", type=nonneg_int, default=4, help="queries rendered with --out (default 4)"
     )
@@ -2626,8 +2635,12 @@ def run_cli(args: argparse.Namespace) -> int:
 
     While it runs, file descriptor 1 points at stderr (:func:`stdout_to_stderr`): PyBullet
     prints a banner from C, which would otherwise land in the middle of ``--json`` output. The
-    result goes to the original stdout.
+    result goes to the original stdout. The report folder is checked before any work.
     """
+    from graspgmm.outputs import check_dir
+
+    if args.out is not None:
+        check_dir(args.out, "report folder")
     with stdout_to_stderr():
         text = _run(args)
     print(text)

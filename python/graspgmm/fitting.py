@@ -1015,7 +1015,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "Runs are reproducible: the same data, options and --seed give the same model file."
     )
     p.add_argument("data", type=Path, metavar="DATA", help="grasp dataset (.npz from generate)")
-    p.add_argument("--out", required=True, type=Path, metavar="MODEL", help="model JSON to write")
+    p.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        metavar="MODEL",
+        help="model JSON to write (its folder must exist)",
+    )
     p.add_argument(
         "--components",
         default="auto",
@@ -1045,7 +1051,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--hand", default=None, help="refuse a dataset of any other hand")
     p.add_argument(
-        "--plots", type=Path, default=None, metavar="DIR", help="write PNG figures to DIR"
+        "--plots",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write PNG figures to DIR (created if missing; its parent must exist)",
     )
     p.add_argument("--seed", type=nonneg_int, default=0, help="seed of k-means/EM and folds (0)")
     p.add_argument(
@@ -1124,9 +1134,12 @@ def fit_from_args(args: argparse.Namespace, components: str | None = None):
 
 
 def run_cli(args: argparse.Namespace) -> int:
-    """The ``graspgmm fit`` handler; bad input raises a ValueError the CLI prints (exit 2)."""
+    """The ``graspgmm fit`` handler; bad input raises a ValueError the CLI prints (exit 2).
+
+    ``graspgmm.cli`` has checked the output paths before calling it."""
+    from graspgmm.outputs import make_dir
+
     ds, result = fit_from_args(args)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
     result.model.save(args.out)
     md = result.model.metadata
     line = (
@@ -1152,7 +1165,7 @@ def run_cli(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     if args.plots is not None:
-        args.plots.mkdir(parents=True, exist_ok=True)
+        make_dir(args.plots)
         written = []
         if result.sweep is not None:
             written.append(plot_sweep(result.sweep, args.plots / "k_sweep.png", result.k))

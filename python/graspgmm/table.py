@@ -1395,7 +1395,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=Path("table-out"),
         metavar="DIR",
         help="working folder: data/, models/, eval/, state/, results.md, table.csv, "
-        "table.json (default table-out); a rerun resumes from it",
+        "table.json (default table-out; created if missing, its parent must exist); a rerun "
+        "resumes from it",
     )
     p.add_argument(
         "--rows",
@@ -1596,15 +1597,24 @@ def options_from_args(args: argparse.Namespace) -> TableOptions:
 
 
 def run_cli(args: argparse.Namespace) -> int:
-    """The ``graspgmm table`` handler: exit 0, or 1 when a selected row could not run."""
+    """The ``graspgmm table`` handler: exit 0, or 1 when a selected row could not run.
+
+    The working folder and, with ``--write-docs``, the docs file are checked before any row
+    runs."""
+    from graspgmm.outputs import check_dir, check_file
+
     rows = resolve_rows(args.rows)
     opts = options_from_args(args)
     if opts.components.isdigit() and int(opts.components) < 1:
         raise TableError("--components must be >= 1")
-    results = build_table(args.out, rows, opts)
-    written = write_outputs(args.out, results, opts)
+    check_dir(args.out, "table folder")
+    doc = None
     if args.write_docs:
         doc = args.docs if args.docs is not None else _repo_root() / "docs" / "results.md"
+        check_file(doc, "docs file")
+    results = build_table(args.out, rows, opts)
+    written = write_outputs(args.out, results, opts)
+    if doc is not None:
         splice_docs(doc, (Path(args.out) / "results.md").read_text())
         written.append(doc)
     for r in results:

@@ -26,11 +26,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from graspgmm.dataset import FORMAT_VERSION, GraspDataset
+from graspgmm.dataset import FORMAT_VERSION, GraspDataset, timings_path
+from graspgmm.outputs import OutputPathError, check_dir, check_file, write_text
 
-__all__ = ["DEFAULT_CHUNK", "GenerationError", "run"]
+__all__ = ["DEFAULT_CHUNK", "GenerationError", "check_outputs", "run"]
 
 #: Items per chunk (part file). Fixed, so that resuming never depends on the worker count.
 DEFAULT_CHUNK = 100
@@ -58,6 +58,25 @@ def _run_chunk(args: tuple) -> tuple[int, int, int]:
     ds = GraspDataset.from_records(records, meta, task.n_out, task.n_all)
     ds.save(Path(parts_dir) / f"part-{chunk:06d}.npz")
     return chunk, stop - start, len(records)
+
+
+def check_outputs(out_path: str | os.PathLike) -> Path:
+    """Check, before any work, that a run can write ``out_path``, its parts folder and its
+    timing sidecar; returns ``out_path`` as a Path.
+
+    Raises
+    ------
+    GenerationError
+        When the dataset's folder is missing or read-only, or one of the three paths is of the
+        wrong kind (a folder where a file goes, or the reverse).
+    """
+    try:
+        out_path = check_file(out_path, "dataset")
+        check_dir(out_path.with_name(out_path.name + ".parts"), "parts folder")
+        check_file(timings_path(out_path), "timing sidecar")
+    except OutputPathError as exc:
+        raise GenerationError(str(exc)) from None
+    return out_path
 
 
 def run(
@@ -106,9 +125,9 @@ def run(
         raise GenerationError(f"workers must be a positive integer, got {workers!r}")
     if chunk_size < 1:
         raise GenerationError("chunk_size must be >= 1")
-    out_path = Path(out_path)
-    if not out_path.parent.is_dir():
-        raise GenerationError(f"output folder {out_path.parent} does not exist")
+    out_path = check_outputs(out_path)
+    from tqdm import tqdm
+
     base_meta = dict(task.metadata())
     base_meta.update(
         seed=int(seed),
@@ -126,9 +145,7 @@ def run(
                 f"{parts_dir} holds parts of a different run; delete it or use the same arguments"
             )
     else:
-        tmp = parts_dir / f".run.{os.getpid()}.tmp"
-        tmp.write_text(run_id)
-        os.replace(tmp, id_file)
+        write_text(id_file, run_id)
 
     n_chunks = (n_items + chunk_size - 1) // chunk_size
     bounds = [(c, c * chunk_size, min(n_items, (c + 1) * chunk_size)) for c in range(n_chunks)]
