@@ -2,20 +2,30 @@
 PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 STAMP := .setup-stamp
+# Every Python package the tests and the demo run on, pinned (`make lock` refreshes it).
+LOCK := requirements/lock.txt
+UV_VERSION := 0.13.15
 
-.PHONY: setup demo test test-rust test-python lint bench clean
+.PHONY: setup demo test test-rust test-python lint bench fuzz lock wheel wheel-check clean
 
 # System packages, then the package itself in editable mode (this builds the Rust extension in
-# release mode) with the test and iCub extras.
-$(STAMP): pyproject.toml Cargo.toml crates/gmm-core/Cargo.toml crates/pygrasp/Cargo.toml
+# release mode) with every extra, all at the versions of $(LOCK).
+$(STAMP): pyproject.toml Cargo.toml crates/gmm-core/Cargo.toml crates/pygrasp/Cargo.toml $(LOCK)
 	bash scripts/install-system-deps.sh
 	# --no-build-isolation below applies to the dependencies too: cyipopt builds from source and
 	# needs Cython, setuptools and numpy in this environment.
-	$(PIP) install -q --upgrade "maturin>=1.5,<2.0" "cython>=3.0" "setuptools>=64" wheel "numpy>=1.24"
-	$(PIP) install -q --no-build-isolation -e ".[dev,icub]"
+	$(PIP) install -q -c $(LOCK) maturin cython setuptools wheel ziglang numpy
+	$(PIP) install -q --no-build-isolation -c $(LOCK) -e ".[dev]"
 	touch $(STAMP)
 
 setup: $(STAMP)
+
+# Re-resolve $(LOCK) from pyproject.toml's ranges and requirements/build.in: the newest releases
+# for CPython 3.11 on x86-64 Linux. Run the tests on the result before committing it.
+lock:
+	$(PIP) install -q "uv==$(UV_VERSION)"
+	$(PYTHON) -m uv pip compile pyproject.toml requirements/build.in --all-extras \
+		--python-version 3.11 --python-platform x86_64-unknown-linux-gnu -o $(LOCK)
 
 # The main job: generate Barrett grasps on the bundled ashtray, fit, plan and render
 # (demo-out/report.md), then a 1 kHz planning loop from Rust (crates/gmm-core/examples).
@@ -34,14 +44,22 @@ test-rust:
 
 test-python: setup
 	# Rebuild the extension if the Rust sources changed since setup.
-	$(PIP) install -q --no-build-isolation -e ".[dev,icub]"
+	$(PIP) install -q --no-build-isolation -c $(LOCK) -e ".[dev]"
 	$(PYTHON) -m pytest
 
-test: setup lint test-rust test-python
+test: setup lint test-rust test-python wheel-check
+
+# A manylinux wheel (zig links against an old glibc, so it installs on any current Linux).
+wheel: setup
+	$(PYTHON) -m maturin build --release --zig --compatibility manylinux2014 -o dist
+
+# The wheel installs into a fresh venv with numpy alone and plans there.
+wheel-check: wheel
+	bash scripts/check-wheel.sh dist $(LOCK)
 
 bench: setup
 	cargo bench -p gmm-core --bench planner
 	$(PYTHON) benches/bench_python.py
 
 clean:
-	rm -rf target $(STAMP) python/graspgmm/_core*.so
+	rm -rf target dist $(STAMP) python/graspgmm/_core*.so
