@@ -99,9 +99,9 @@ def test_invalid_models_raise_model_error(model, change, message) -> None:
 
 
 def test_model_errors_are_value_errors() -> None:
-    assert issubclass(graspgmm.ModelError, ValueError)
-    assert issubclass(graspgmm.QueryError, ValueError)
-    assert issubclass(graspgmm.ModelError, graspgmm.GraspGmmError)
+    for cls in (graspgmm.ModelError, graspgmm.QueryError, graspgmm.ConfigError):
+        assert issubclass(cls, ValueError) and issubclass(cls, graspgmm.GraspGmmError)
+    assert not issubclass(graspgmm.ConfigError, graspgmm.ModelError)
 
 
 def test_corrupt_files(tmp_path, model) -> None:

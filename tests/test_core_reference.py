@@ -283,7 +283,7 @@ def test_bad_batches_and_plain_models() -> None:
     plain_planner = graspgmm.Planner(plain)
     with pytest.raises(graspgmm.QueryError, match="plain-vector"):
         plain_planner.plan([0, 0, 0, 0, 0, 0, 1], [0, 0, 0, 0, 0, 0, 1])
-    with pytest.raises(graspgmm.ModelError, match="sigma"):
+    with pytest.raises(graspgmm.ConfigError, match="sigma"):
         graspgmm.Planner(plain, sigma=-1.0)
     with pytest.raises(graspgmm.QueryError, match="unknown orientation encoding"):
         graspgmm.encode_orientation([0, 0, 0, 1], "quaternion")

@@ -38,7 +38,8 @@ def test_stub_matches_compiled_module() -> None:
                 for name, value in vars(cls).items()
                 if not name.startswith("_") and (callable(value) or inspect.isdatadescriptor(value))
             }
-            assert set(members) - {"__new__", "__len__"} == runtime_members, node.name
+            public = {n for n in members if not n.startswith("_")}
+            assert public == runtime_members, node.name
             for name, fn in members.items():
                 is_property = any(
                     isinstance(d, ast.Name) and d.id == "property" for d in fn.decorator_list
@@ -47,15 +48,33 @@ def test_stub_matches_compiled_module() -> None:
                     assert inspect.isdatadescriptor(vars(cls)[name]), f"{node.name}.{name}"
                 elif name == "__new__":
                     assert _params(fn) == _runtime_params(cls), node.name
-                elif name != "__len__":
+                elif name.startswith("__"):
+                    # Protocol methods (__len__, __reduce__, __copy__, ...): the class defines
+                    # them itself; their parameters are the protocol's.
+                    assert name in vars(cls), f"{node.name}.{name}"
+                else:
                     assert _params(fn) == _runtime_params(getattr(cls, name)), f"{node.name}.{name}"
         elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
             stub_names.add(node.target.id)
             assert hasattr(_core, node.target.id), node.target.id
-    public = {n for n in dir(_core) if not n.startswith("_")} | {"__version__"}
+        elif isinstance(node, ast.Assign) and [t.id for t in node.targets] == ["__all__"]:
+            assert set(ast.literal_eval(node.value)) == set(_core.__all__)
+            stub_names.add("__all__")
+    public = {n for n in dir(_core) if not n.startswith("_")} | {"__all__", "__version__"}
     assert stub_names == public
 
 
 def test_package_reexports_the_core() -> None:
+    public = {n for n in dir(_core) if not n.startswith("_")}
+    assert set(graspgmm.__all__) == public
     for name in graspgmm.__all__:
         assert getattr(graspgmm, name) is getattr(_core, name)
+
+
+def test_classes_and_errors_are_named_after_the_package() -> None:
+    # pickle finds a class by `__module__` and `__qualname__`: they must name the public path.
+    for name in graspgmm.__all__:
+        obj = getattr(graspgmm, name)
+        if isinstance(obj, type):
+            assert obj.__module__ == "graspgmm", name
+            assert obj.__qualname__ == name

@@ -1,28 +1,52 @@
 """Type stubs of the compiled core (crates/pygrasp), checked by tests/test_stubs.py."""
 
 from os import PathLike
-from typing import Any
+from typing import Any, SupportsFloat, SupportsIndex, final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "ENCODINGS",
+    "MAX_ATTEMPTS",
+    "MAX_BACKOFF_STEPS",
+    "QUATERNION_NORM_TOLERANCE",
+    "SCHEMA_VERSION",
+    "ConfigError",
+    "GmmModel",
+    "Grasp",
+    "GraspBatch",
+    "GraspGmmError",
+    "ModelError",
+    "Planner",
+    "QueryError",
+    "__version__",
+    "decode_orientation",
+    "encode_orientation",
+    "encoding_dim",
+]
 
 __version__: str
 SCHEMA_VERSION: int
 ENCODINGS: tuple[str, ...]
 QUATERNION_NORM_TOLERANCE: float
+MAX_ATTEMPTS: int
+MAX_BACKOFF_STEPS: int
 
 class GraspGmmError(ValueError): ...
 class ModelError(GraspGmmError): ...
 class QueryError(GraspGmmError): ...
+class ConfigError(GraspGmmError): ...
 
+@final
 class GmmModel:
     def __new__(
         cls,
         priors: ArrayLike,
         means: ArrayLike,
         covariances: ArrayLike,
-        query_dims: list[int],
-        output_dims: list[int],
+        query_dims: list[SupportsIndex],
+        output_dims: list[SupportsIndex],
         mean: ArrayLike,
         scale: ArrayLike,
         orientation_encoding: str | None = None,
@@ -61,7 +85,11 @@ class GmmModel:
     def orientation_encoding(self) -> str | None: ...
     @property
     def metadata(self) -> dict[str, Any]: ...
+    def __reduce__(self) -> tuple[Any, tuple[str]]: ...
+    def __copy__(self) -> GmmModel: ...
+    def __deepcopy__(self, memo: Any, /) -> GmmModel: ...
 
+@final
 class Grasp:
     @property
     def hand_pose(self) -> NDArray[np.float64]: ...
@@ -93,7 +121,11 @@ class Grasp:
     def backoff(self) -> float: ...
     @property
     def fingertip_distances(self) -> NDArray[np.float64]: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]: ...
+    def __copy__(self) -> Grasp: ...
+    def __deepcopy__(self, memo: Any, /) -> Grasp: ...
 
+@final
 class GraspBatch:
     @property
     def hand_pose(self) -> NDArray[np.float64]: ...
@@ -126,31 +158,35 @@ class GraspBatch:
     @property
     def fingertip_distances(self) -> NDArray[np.float64]: ...
     def __len__(self) -> int: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]: ...
+    def __copy__(self) -> GraspBatch: ...
+    def __deepcopy__(self, memo: Any, /) -> GraspBatch: ...
 
+@final
 class Planner:
     def __new__(
         cls,
         model: GmmModel,
-        sigma: float | None = None,
+        sigma: SupportsFloat | None = None,
         *,
         check_geometry: bool = True,
-        max_attempts: int = 4,
-        max_penetration: float = 5e-4,
-        clearance_horizon: float = 5e-3,
-        backoff_steps: int = 0,
-        backoff_margin: float = 2e-3,
+        max_attempts: SupportsIndex = 4,
+        max_penetration: SupportsFloat = 5e-4,
+        clearance_horizon: SupportsFloat = 5e-3,
+        backoff_steps: SupportsIndex = 0,
+        backoff_margin: SupportsFloat = 2e-3,
     ) -> Planner: ...
     @staticmethod
     def load(
         path: str | PathLike[str],
-        sigma: float | None = None,
+        sigma: SupportsFloat | None = None,
         *,
         check_geometry: bool = True,
-        max_attempts: int = 4,
-        max_penetration: float = 5e-4,
-        clearance_horizon: float = 5e-3,
-        backoff_steps: int = 0,
-        backoff_margin: float = 2e-3,
+        max_attempts: SupportsIndex = 4,
+        max_penetration: SupportsFloat = 5e-4,
+        clearance_horizon: SupportsFloat = 5e-3,
+        backoff_steps: SupportsIndex = 0,
+        backoff_margin: SupportsFloat = 2e-3,
     ) -> Planner: ...
     @property
     def checks_geometry(self) -> bool: ...
@@ -162,6 +198,8 @@ class Planner:
     def clearance_horizon(self) -> float: ...
     @property
     def backoff_steps(self) -> int: ...
+    @property
+    def backoff_margin(self) -> float: ...
     @property
     def link_names(self) -> list[str]: ...
     @property
@@ -187,6 +225,9 @@ class Planner:
         NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], bool, int, float, float
     ]: ...
     def mahalanobis(self, q: ArrayLike) -> NDArray[np.float64]: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]: ...
+    def __copy__(self) -> Planner: ...
+    def __deepcopy__(self, memo: Any, /) -> Planner: ...
 
 def encoding_dim(encoding_name: str) -> int: ...
 def encode_orientation(quaternions: ArrayLike, encoding_name: str) -> NDArray[np.float64]: ...

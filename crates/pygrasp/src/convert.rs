@@ -44,3 +44,82 @@ pub fn shape_str(shape: &[usize]) -> String {
         ),
     }
 }
+
+/// A Python object's `repr`, for messages about a value that was refused.
+fn repr_of(obj: Borrowed<'_, '_, PyAny>) -> String {
+    obj.repr()
+        .map_or_else(|_| "<unprintable>".into(), |r| r.to_string())
+}
+
+/// An integer argument as given. Extraction never fails, so that a float, a bool, a negative or
+/// a huge int all reach [`IntArg::in_range`], which names the argument and its range (pyo3's
+/// own `usize` extraction would raise TypeError or OverflowError instead).
+pub enum IntArg {
+    /// An int (or an object with `__index__`, such as numpy.int64) that fits an i64.
+    Value(i64),
+    /// Anything else, kept as its repr for the message.
+    Invalid(String),
+}
+
+impl<'a, 'py> FromPyObject<'a, 'py> for IntArg {
+    type Error = std::convert::Infallible;
+
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> Result<Self, Self::Error> {
+        // bool is an int subclass in Python; `max_attempts=True` is a mistake, not 1.
+        if obj.is_instance_of::<pyo3::types::PyBool>() {
+            return Ok(Self::Invalid(repr_of(obj)));
+        }
+        Ok(obj
+            .extract::<i64>()
+            .map_or_else(|_| Self::Invalid(repr_of(obj)), Self::Value))
+    }
+}
+
+impl IntArg {
+    /// The value when it is an integer in `lo..=hi`, else `err` with a message stating that
+    /// whole range.
+    pub fn in_range(&self, name: &str, lo: usize, hi: usize, err: fn(String) -> PyErr) -> PyResult<usize> {
+        let found = match self {
+            Self::Value(v) => match usize::try_from(*v) {
+                Ok(u) if (lo..=hi).contains(&u) => return Ok(u),
+                _ => v.to_string(),
+            },
+            Self::Invalid(r) => r.clone(),
+        };
+        Err(err(format!(
+            "`{name}` must be an integer from {lo} to {hi}, got {found}"
+        )))
+    }
+}
+
+/// A float argument as given; extraction never fails, so that [`FloatArg::value`] raises the
+/// project's error naming the argument rather than pyo3's TypeError.
+pub enum FloatArg {
+    /// A Python float, int or anything with `__float__` (not a bool).
+    Value(f64),
+    /// Anything else, kept as its repr for the message.
+    Invalid(String),
+}
+
+impl<'a, 'py> FromPyObject<'a, 'py> for FloatArg {
+    type Error = std::convert::Infallible;
+
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> Result<Self, Self::Error> {
+        if obj.is_instance_of::<pyo3::types::PyBool>() {
+            return Ok(Self::Invalid(repr_of(obj)));
+        }
+        Ok(obj
+            .extract::<f64>()
+            .map_or_else(|_| Self::Invalid(repr_of(obj)), Self::Value))
+    }
+}
+
+impl FloatArg {
+    /// The number, or `err` naming `name` when it was not one. Its range is the core's to check.
+    pub fn value(&self, name: &str, err: fn(String) -> PyErr) -> PyResult<f64> {
+        match self {
+            Self::Value(v) => Ok(*v),
+            Self::Invalid(r) => Err(err(format!("`{name}` must be a number, got {r}"))),
+        }
+    }
+}

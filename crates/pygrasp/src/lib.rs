@@ -17,12 +17,15 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GraspGmmError", py.get_type::<errors::GraspGmmError>())?;
     m.add("ModelError", py.get_type::<errors::ModelError>())?;
     m.add("QueryError", py.get_type::<errors::QueryError>())?;
+    m.add("ConfigError", py.get_type::<errors::ConfigError>())?;
     m.add("SCHEMA_VERSION", gmm_core::SCHEMA_VERSION)?;
     m.add(
         "ENCODINGS",
         PyTuple::new(py, gmm_core::OrientationEncoding::ALL.map(|e| e.name()))?,
     )?;
     m.add("QUATERNION_NORM_TOLERANCE", gmm_core::QUATERNION_NORM_TOLERANCE)?;
+    m.add("MAX_ATTEMPTS", gmm_core::MAX_ATTEMPTS)?;
+    m.add("MAX_BACKOFF_STEPS", gmm_core::MAX_BACKOFF_STEPS)?;
     m.add_class::<model::PyGmmModel>()?;
     m.add_class::<planner::PyPlanner>()?;
     m.add_class::<planner::PyGrasp>()?;

@@ -5,11 +5,12 @@ use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{shape_str, to_f64};
+use crate::convert::{shape_str, to_f64, IntArg};
 use crate::errors::{bad_model_argument, model_error};
 
 /// A Gaussian mixture model of grasps in normalized space, with its normalization and metadata.
-#[pyclass(name = "GmmModel", module = "graspgmm._core", frozen)]
+/// It pickles and copies through its JSON, which round-trips every float exactly.
+#[pyclass(name = "GmmModel", module = "graspgmm", frozen)]
 pub struct PyGmmModel {
     pub inner: GmmModel,
 }
@@ -36,10 +37,15 @@ pub fn encoding_from_name(name: Option<&str>) -> PyResult<Option<OrientationEnco
     }
 }
 
-fn dims(name: &str, v: Vec<i64>) -> PyResult<Vec<usize>> {
+/// A dimension list as indices; the core checks them against D.
+fn dims(name: &str, v: Vec<IntArg>) -> PyResult<Vec<usize>> {
     v.into_iter()
-        .map(|i| {
-            usize::try_from(i).map_err(|_| bad_model_argument(format!("`{name}` has a negative index {i}")))
+        .map(|i| match i {
+            IntArg::Value(i) => usize::try_from(i)
+                .map_err(|_| bad_model_argument(format!("`{name}` has a negative index {i}"))),
+            IntArg::Invalid(r) => Err(bad_model_argument(format!(
+                "`{name}` has an entry that is not an integer index: {r}"
+            ))),
         })
         .collect()
 }
@@ -60,8 +66,8 @@ impl PyGmmModel {
         priors: &Bound<'_, PyAny>,
         means: &Bound<'_, PyAny>,
         covariances: &Bound<'_, PyAny>,
-        query_dims: Vec<i64>,
-        output_dims: Vec<i64>,
+        query_dims: Vec<IntArg>,
+        output_dims: Vec<IntArg>,
         mean: &Bound<'_, PyAny>,
         scale: &Bound<'_, PyAny>,
         orientation_encoding: Option<&str>,
@@ -257,6 +263,25 @@ impl PyGmmModel {
             m.hand.as_deref().unwrap_or("?"),
             m.object.as_deref().unwrap_or("?"),
         )
+    }
+
+    /// Pickles as `GmmModel.from_json(self.to_json())`: the file format, exact for every float
+    /// and checked again when loaded.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let from_json = py.get_type::<PyGmmModel>().getattr("from_json")?;
+        Ok((from_json, (self.inner.to_json(),)))
+    }
+
+    /// A model is immutable, so a copy shares nothing and is a clone of the core's model.
+    fn __copy__(&self) -> Self {
+        Self {
+            inner: self.inner.clone(),
+        }
+    }
+
+    /// As [`__copy__`](Self::__copy__): the core's model owns all its data.
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        self.__copy__()
     }
 
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {

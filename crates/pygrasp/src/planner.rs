@@ -2,21 +2,24 @@
 
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use gmm_core::{pose_from_slice, CheckOutcome, Grasp, Planner, PlannerConfig, Workspace};
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
+use gmm_core::{
+    pose_from_slice, CheckOutcome, Grasp, Planner, PlannerConfig, Workspace, MAX_ATTEMPTS, MAX_BACKOFF_STEPS,
+};
+use numpy::{Element, PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use rayon::prelude::*;
 
-use crate::convert::{shape_str, to_f64};
-use crate::errors::{bad_argument, model_error, query_error};
+use crate::convert::{shape_str, to_f64, FloatArg, IntArg};
+use crate::errors::{bad_argument, bad_config, bad_state, model_error, planner_error, query_error};
 use crate::model::PyGmmModel;
 
 /// Queries per parallel work item in `plan_batch`: large enough to amortize a workspace, small
 /// enough to balance two to a few dozen cores.
 const BATCH_CHUNK: usize = 1024;
 
-/// A planned grasp in the world frame.
-#[pyclass(name = "Grasp", module = "graspgmm._core", frozen)]
+/// A planned grasp in the world frame. It pickles and copies through its fields.
+#[pyclass(name = "Grasp", module = "graspgmm", frozen)]
+#[derive(Clone)]
 pub struct PyGrasp {
     hand_pose: [f64; 7],
     joints: Vec<f64>,
@@ -95,6 +98,107 @@ impl PyGrasp {
             .reshape([n, n])?
             .into_any())
     }
+    /// The pickle constructor: the fields in the order of [`__reduce__`](Self::__reduce__);
+    /// `check` is (collision_free, clearance, attempt, checks, component, backoff) or None.
+    /// Raises GraspGmmError when `joints_cov` is not n × n.
+    #[staticmethod]
+    #[allow(clippy::too_many_arguments)]
+    fn _from_fields(
+        hand_pose: [f64; 7],
+        joints: Vec<f64>,
+        joints_cov: Vec<f64>,
+        projected: bool,
+        nearest_component: usize,
+        mahalanobis: f64,
+        membership: f64,
+        check: Option<(bool, f64, usize, usize, usize, f64)>,
+        fingertips: Vec<f64>,
+    ) -> PyResult<Self> {
+        if joints_cov.len() != joints.len() * joints.len() {
+            return Err(bad_state(format!(
+                "pickled Grasp has {} joints but {} covariance entries",
+                joints.len(),
+                joints_cov.len()
+            )));
+        }
+        let check = check.map(
+            |(collision_free, clearance, attempt, checks, component, backoff)| CheckOutcome {
+                collision_free,
+                clearance,
+                attempt,
+                checks,
+                component,
+                backoff,
+            },
+        );
+        Ok(Self {
+            hand_pose,
+            joints,
+            joints_cov,
+            projected,
+            nearest_component,
+            mahalanobis,
+            membership,
+            check,
+            fingertips,
+        })
+    }
+
+    /// Pickles as its fields; floats (NaN included) round-trip exactly.
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        (
+            [f64; 7],
+            Vec<f64>,
+            Vec<f64>,
+            bool,
+            usize,
+            f64,
+            f64,
+            Option<(bool, f64, usize, usize, usize, f64)>,
+            Vec<f64>,
+        ),
+    )> {
+        let check = self.check.map(|c| {
+            (
+                c.collision_free,
+                c.clearance,
+                c.attempt,
+                c.checks,
+                c.component,
+                c.backoff,
+            )
+        });
+        Ok((
+            py.get_type::<PyGrasp>().getattr("_from_fields")?,
+            (
+                self.hand_pose,
+                self.joints.clone(),
+                self.joints_cov.clone(),
+                self.projected,
+                self.nearest_component,
+                self.mahalanobis,
+                self.membership,
+                check,
+                self.fingertips.clone(),
+            ),
+        ))
+    }
+
+    /// A grasp is immutable; the copy is a clone of its fields.
+    fn __copy__(&self) -> Self {
+        self.clone()
+    }
+
+    /// As [`__copy__`](Self::__copy__).
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        self.clone()
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Grasp(hand_pose={:?}, joints={:?}, projected={}, nearest_component={}, mahalanobis={:.4}, membership={:.4e}{})",
@@ -112,8 +216,10 @@ impl PyGrasp {
     }
 }
 
-/// The results of `Planner.plan_batch`: one row per query.
-#[pyclass(name = "GraspBatch", module = "graspgmm._core", frozen)]
+/// The results of `Planner.plan_batch`: one row per query. It pickles and copies through its
+/// fields.
+#[pyclass(name = "GraspBatch", module = "graspgmm", frozen)]
+#[derive(Clone)]
 pub struct PyGraspBatch {
     n: usize,
     dout: usize,
@@ -220,6 +326,121 @@ impl PyGraspBatch {
     fn membership<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         PyArray1::from_slice(py, &self.membership)
     }
+    /// The pickle constructor: the fields as [`__reduce__`](Self::__reduce__) groups them.
+    /// Raises GraspGmmError when an array's length does not fit the shape.
+    #[staticmethod]
+    fn _from_fields(
+        shape: (usize, usize, bool, usize),
+        floats: BatchFloats<In<'_, f64>>,
+        bools: BatchBools<In<'_, bool>>,
+        ints: BatchInts<In<'_, i64>>,
+    ) -> PyResult<Self> {
+        let (n, dout, checked, n_tips) = shape;
+        let (hand_pose, joints, joints_cov, mahalanobis, membership, clearance, backoff, fingertips) = floats;
+        let (projected, collision_free) = bools;
+        let (nearest_component, attempts, checks, component) = ints;
+        let out = Self {
+            n,
+            dout,
+            hand_pose: flat(&hand_pose),
+            joints: flat(&joints),
+            joints_cov: flat(&joints_cov),
+            projected: flat(&projected),
+            nearest_component: flat(&nearest_component),
+            mahalanobis: flat(&mahalanobis),
+            membership: flat(&membership),
+            checked,
+            n_tips,
+            collision_free: flat(&collision_free),
+            clearance: flat(&clearance),
+            attempts: flat(&attempts),
+            checks: flat(&checks),
+            component: flat(&component),
+            backoff: flat(&backoff),
+            fingertips: flat(&fingertips),
+        };
+        let lengths = [
+            ("hand_pose", out.hand_pose.len(), n.checked_mul(7)),
+            ("joints", out.joints.len(), n.checked_mul(dout)),
+            (
+                "joints_cov",
+                out.joints_cov.len(),
+                dout.checked_mul(dout).and_then(|d2| n.checked_mul(d2)),
+            ),
+            ("projected", out.projected.len(), Some(n)),
+            ("nearest_component", out.nearest_component.len(), Some(n)),
+            ("mahalanobis", out.mahalanobis.len(), Some(n)),
+            ("membership", out.membership.len(), Some(n)),
+            ("collision_free", out.collision_free.len(), Some(n)),
+            ("clearance", out.clearance.len(), Some(n)),
+            ("attempts", out.attempts.len(), Some(n)),
+            ("checks", out.checks.len(), Some(n)),
+            ("component", out.component.len(), Some(n)),
+            ("backoff", out.backoff.len(), Some(n)),
+            ("fingertip_distances", out.fingertips.len(), n.checked_mul(n_tips)),
+        ];
+        for (name, found, expected) in lengths {
+            if Some(found) != expected {
+                return Err(bad_state(format!(
+                    "pickled GraspBatch of {n} rows has {found} `{name}` entries"
+                )));
+            }
+        }
+        Ok(out)
+    }
+
+    /// Pickles as its fields, as flat arrays; floats (NaN included) round-trip exactly.
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        (
+            (usize, usize, bool, usize),
+            BatchFloats<Out<'py, f64>>,
+            BatchBools<Out<'py, bool>>,
+            BatchInts<Out<'py, i64>>,
+        ),
+    )> {
+        let f = |v: &[f64]| PyArray1::from_slice(py, v);
+        let b = |v: &[bool]| PyArray1::from_slice(py, v);
+        let i = |v: &[i64]| PyArray1::from_slice(py, v);
+        Ok((
+            py.get_type::<PyGraspBatch>().getattr("_from_fields")?,
+            (
+                (self.n, self.dout, self.checked, self.n_tips),
+                (
+                    f(&self.hand_pose),
+                    f(&self.joints),
+                    f(&self.joints_cov),
+                    f(&self.mahalanobis),
+                    f(&self.membership),
+                    f(&self.clearance),
+                    f(&self.backoff),
+                    f(&self.fingertips),
+                ),
+                (b(&self.projected), b(&self.collision_free)),
+                (
+                    i(&self.nearest_component),
+                    i(&self.attempts),
+                    i(&self.checks),
+                    i(&self.component),
+                ),
+            ),
+        ))
+    }
+
+    /// Results are immutable; the copy is a clone of the fields.
+    fn __copy__(&self) -> Self {
+        self.clone()
+    }
+
+    /// As [`__copy__`](Self::__copy__).
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        self.clone()
+    }
+
     fn __len__(&self) -> usize {
         self.n
     }
@@ -232,8 +453,27 @@ impl PyGraspBatch {
     }
 }
 
-/// The real-time planner: membership, projection and GMR on a model.
-#[pyclass(name = "Planner", module = "graspgmm._core", frozen)]
+/// A batch's float fields as pickled, each flat: hand_pose, joints, joints_cov, mahalanobis,
+/// membership, clearance, backoff, fingertip_distances.
+type BatchFloats<A> = (A, A, A, A, A, A, A, A);
+/// A batch's bool fields as pickled: projected, collision_free.
+type BatchBools<A> = (A, A);
+/// A batch's integer fields as pickled: nearest_component, attempts, checks, component.
+type BatchInts<A> = (A, A, A, A);
+/// How `GraspBatch._from_fields` reads an array: any contiguity, the exact dtype.
+type In<'py, T> = PyReadonlyArray1<'py, T>;
+/// How `GraspBatch.__reduce__` writes one.
+type Out<'py, T> = Bound<'py, PyArray1<T>>;
+
+/// A 1-D array's elements in order, whatever its strides.
+fn flat<T: Element + Copy>(a: &PyReadonlyArray1<'_, T>) -> Vec<T> {
+    a.as_array().iter().copied().collect()
+}
+
+/// The real-time planner: membership, projection and GMR on a model. It pickles through the
+/// model's JSON and its settings; a copy shares the (immutable) precomputation and has its own
+/// workspace.
+#[pyclass(name = "Planner", module = "graspgmm", frozen)]
 pub struct PyPlanner {
     planner: Arc<Planner>,
     ws: Mutex<Workspace>,
@@ -293,29 +533,34 @@ fn batch_poses(
     Ok((hands, objects, n, per_row_object))
 }
 
-/// The constructor's keywords as the core's config (validated by `Planner::with_config`);
-/// without `sigma`, the model's own ([`PlannerConfig::for_model`]).
+/// The constructor's keywords as the core's config; without `sigma`, the model's own
+/// ([`PlannerConfig::for_model`]). Integers are range-checked here, so that the message states
+/// the whole range whatever was passed; the floats' ranges are checked by
+/// `Planner::with_config`. Raises ConfigError.
 #[allow(clippy::too_many_arguments)]
 fn planner_config(
     model: &gmm_core::GmmModel,
-    sigma: Option<f64>,
+    sigma: Option<FloatArg>,
     check_geometry: bool,
-    max_attempts: usize,
-    max_penetration: f64,
-    clearance_horizon: f64,
-    backoff_steps: usize,
-    backoff_margin: f64,
-) -> PlannerConfig {
+    max_attempts: IntArg,
+    max_penetration: FloatArg,
+    clearance_horizon: FloatArg,
+    backoff_steps: IntArg,
+    backoff_margin: FloatArg,
+) -> PyResult<PlannerConfig> {
     let base = PlannerConfig::for_model(model);
-    PlannerConfig {
-        sigma: sigma.unwrap_or(base.sigma),
+    Ok(PlannerConfig {
+        sigma: match sigma {
+            None => base.sigma,
+            Some(s) => s.value("sigma", bad_config)?,
+        },
         check_geometry,
-        max_attempts,
-        max_penetration,
-        clearance_horizon,
-        backoff_steps,
-        backoff_margin,
-    }
+        max_attempts: max_attempts.in_range("max_attempts", 1, MAX_ATTEMPTS, bad_config)?,
+        max_penetration: max_penetration.value("max_penetration", bad_config)?,
+        clearance_horizon: clearance_horizon.value("clearance_horizon", bad_config)?,
+        backoff_steps: backoff_steps.in_range("backoff_steps", 0, MAX_BACKOFF_STEPS, bad_config)?,
+        backoff_margin: backoff_margin.value("backoff_margin", bad_config)?,
+    })
 }
 
 impl PyPlanner {
@@ -325,7 +570,7 @@ impl PyPlanner {
     }
 
     fn build(py: Python<'_>, model: gmm_core::GmmModel, config: PlannerConfig) -> PyResult<Self> {
-        let planner = Planner::with_config(model.clone(), config).map_err(model_error)?;
+        let planner = Planner::with_config(model.clone(), config).map_err(planner_error)?;
         let ws = Workspace::new(&planner);
         Ok(Self {
             planner: Arc::new(planner),
@@ -345,19 +590,27 @@ impl PyPlanner {
     /// next-nearest components, each with up to `backoff_steps` back-off repairs along the
     /// approach axis (`backoff_margin` m beyond the depth). Clearances are measured up to
     /// `clearance_horizon` (m).
+    ///
+    /// Raises ConfigError for a setting of the wrong type or out of range (max_attempts is an
+    /// integer from 1 to 16, backoff_steps from 0 to 8, sigma positive and finite, the lengths
+    /// finite and non-negative), ModelError when the model cannot be planned with.
     #[new]
-    #[pyo3(signature = (model, sigma=None, *, check_geometry=true, max_attempts=4, max_penetration=5e-4, clearance_horizon=5e-3, backoff_steps=0, backoff_margin=2e-3))]
+    #[pyo3(
+        signature = (model, sigma=None, *, check_geometry=true, max_attempts=IntArg::Value(4), max_penetration=FloatArg::Value(5e-4), clearance_horizon=FloatArg::Value(5e-3), backoff_steps=IntArg::Value(0), backoff_margin=FloatArg::Value(2e-3)),
+        // pyo3 cannot render the IntArg/FloatArg defaults itself.
+        text_signature = "(model, sigma=None, *, check_geometry=True, max_attempts=4, max_penetration=0.0005, clearance_horizon=0.005, backoff_steps=0, backoff_margin=0.002)"
+    )]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         model: &PyGmmModel,
-        sigma: Option<f64>,
+        sigma: Option<FloatArg>,
         check_geometry: bool,
-        max_attempts: usize,
-        max_penetration: f64,
-        clearance_horizon: f64,
-        backoff_steps: usize,
-        backoff_margin: f64,
+        max_attempts: IntArg,
+        max_penetration: FloatArg,
+        clearance_horizon: FloatArg,
+        backoff_steps: IntArg,
+        backoff_margin: FloatArg,
     ) -> PyResult<Self> {
         let config = planner_config(
             &model.inner,
@@ -368,24 +621,28 @@ impl PyPlanner {
             clearance_horizon,
             backoff_steps,
             backoff_margin,
-        );
+        )?;
         Self::build(py, model.inner.clone(), config)
     }
 
-    /// Loads a model file and precomputes a planner for it (keywords as for the constructor).
+    /// Loads a model file and precomputes a planner for it (keywords and errors as for the
+    /// constructor; OSError when the file cannot be read).
     #[staticmethod]
-    #[pyo3(signature = (path, sigma=None, *, check_geometry=true, max_attempts=4, max_penetration=5e-4, clearance_horizon=5e-3, backoff_steps=0, backoff_margin=2e-3))]
+    #[pyo3(
+        signature = (path, sigma=None, *, check_geometry=true, max_attempts=IntArg::Value(4), max_penetration=FloatArg::Value(5e-4), clearance_horizon=FloatArg::Value(5e-3), backoff_steps=IntArg::Value(0), backoff_margin=FloatArg::Value(2e-3)),
+        text_signature = "(path, sigma=None, *, check_geometry=True, max_attempts=4, max_penetration=0.0005, clearance_horizon=0.005, backoff_steps=0, backoff_margin=0.002)"
+    )]
     #[allow(clippy::too_many_arguments)]
     fn load(
         py: Python<'_>,
         path: std::path::PathBuf,
-        sigma: Option<f64>,
+        sigma: Option<FloatArg>,
         check_geometry: bool,
-        max_attempts: usize,
-        max_penetration: f64,
-        clearance_horizon: f64,
-        backoff_steps: usize,
-        backoff_margin: f64,
+        max_attempts: IntArg,
+        max_penetration: FloatArg,
+        clearance_horizon: FloatArg,
+        backoff_steps: IntArg,
+        backoff_margin: FloatArg,
     ) -> PyResult<Self> {
         let model = gmm_core::GmmModel::load(path).map_err(model_error)?;
         let config = planner_config(
@@ -397,7 +654,7 @@ impl PyPlanner {
             clearance_horizon,
             backoff_steps,
             backoff_margin,
-        );
+        )?;
         Self::build(py, model, config)
     }
 
@@ -615,6 +872,83 @@ impl PyPlanner {
     #[getter]
     fn backoff_steps(&self) -> usize {
         self.planner.config().backoff_steps
+    }
+
+    /// Extra distance (m) of each back-off step.
+    #[getter]
+    fn backoff_margin(&self) -> f64 {
+        self.planner.config().backoff_margin
+    }
+
+    /// The pickle constructor: a planner for the model `text` (JSON) with every setting given
+    /// positionally, in the order of [`__reduce__`](Self::__reduce__).
+    #[staticmethod]
+    #[allow(clippy::too_many_arguments)]
+    fn _from_json(
+        py: Python<'_>,
+        text: &str,
+        sigma: FloatArg,
+        check_geometry: bool,
+        max_attempts: IntArg,
+        max_penetration: FloatArg,
+        clearance_horizon: FloatArg,
+        backoff_steps: IntArg,
+        backoff_margin: FloatArg,
+    ) -> PyResult<Self> {
+        let model = gmm_core::GmmModel::from_json(text).map_err(model_error)?;
+        let config = planner_config(
+            &model,
+            Some(sigma),
+            check_geometry,
+            max_attempts,
+            max_penetration,
+            clearance_horizon,
+            backoff_steps,
+            backoff_margin,
+        )?;
+        Self::build(py, model, config)
+    }
+
+    /// Pickles as the model's JSON and every setting, sigma resolved: the planner rebuilt from
+    /// them is the same planner and plans bit for bit as this one.
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        (String, f64, bool, usize, f64, f64, usize, f64),
+    )> {
+        let c = self.planner.config();
+        let text = self.model.get().inner.to_json();
+        Ok((
+            py.get_type::<PyPlanner>().getattr("_from_json")?,
+            (
+                text,
+                c.sigma,
+                c.check_geometry,
+                c.max_attempts,
+                c.max_penetration,
+                c.clearance_horizon,
+                c.backoff_steps,
+                c.backoff_margin,
+            ),
+        ))
+    }
+
+    /// The precomputed planner is immutable and shared; the copy gets its own workspace, so
+    /// that it does not wait on this one's lock.
+    fn __copy__(&self, py: Python<'_>) -> Self {
+        Self {
+            planner: Arc::clone(&self.planner),
+            ws: Mutex::new(Workspace::new(&self.planner)),
+            model: self.model.clone_ref(py),
+        }
+    }
+
+    /// As [`__copy__`](Self::__copy__): nothing reachable from a planner is mutable.
+    fn __deepcopy__(&self, py: Python<'_>, _memo: &Bound<'_, PyAny>) -> Self {
+        self.__copy__(py)
     }
 
     /// Plans a query already in the model's query dimensions (object frame, encoded orientation,
