@@ -423,14 +423,18 @@ def test_lift_body_hull_keeps_every_vertex_within_its_tolerance():
 @pytest.mark.slow
 def test_verified_icub_grasps_succeed_when_executed():
     # An IPOPT grasp that passed the generator's check (convex superquadric, one closest point
-    # per fingertip) is executed from its own joints: the fingers clutch to contact and the
-    # evaluator must find it force-closure and collision-free. Judged on the concave mesh (one
-    # point per touching triangle), 3 of these 22 grasps failed.
+    # per fingertip, the superquadric's own normals) is executed from its own joints: the
+    # fingers clutch to contact and the judge must find it force-closure and collision-free.
+    # Start 23 puts its fingertips on the cuboid's rounded edges and a corner, where Bullet's
+    # normals on the tessellated hull are 4-6 degrees off the surface's: judged with them, that
+    # grasp was not force-closure (epsilon 0 against 0.013), so the judge uses the surface's.
+    # How many of the 30 starts pass follows IPOPT's floating-point path, which numpy's SIMD
+    # kernels move between releases and CPUs (22 on requirements/lock.txt, 21 with numpy 1.26).
     from graspgmm.generation.optimization import ICubOptimizationTask
 
     task = ICubOptimizationTask("cuboid")
     recs = [r for i in range(30) for r in task.evaluate(i, np.random.default_rng([0, i]))]
-    assert len(recs) == 22
+    assert 18 <= len(recs) <= 26
     ex = Executor(ExecutorSpec.from_metadata(task.metadata(), 1e-3))
     for r in recs:
         res, _ = ex.execute(r.hand_pose, r.joints)

@@ -434,13 +434,24 @@ class ExecutorSpec:
         """
         from graspgmm.objects import load_object, object_from_mesh
 
-        if self.superquadric is None:
+        sq = self.build_superquadric()
+        if sq is None:
             return load_object(self.object_source, self.scale)
+        return object_from_mesh(sq.mesh, sq.name, source="superquadric")
+
+    def build_superquadric(self):
+        """The iCub generator's superquadric, with its exact surface normals; None for a mesh.
+
+        Returns
+        -------
+        graspgmm.superquadric.Superquadric or None
+        """
+        if self.superquadric is None:
+            return None
         from graspgmm.superquadric import Superquadric
 
         d = json.loads(self.superquadric)
-        sq = Superquadric(*d["a"], *d["eps"], mass=d["mass"], name=d["name"])
-        return object_from_mesh(sq.mesh, sq.name, source="superquadric")
+        return Superquadric(*d["a"], *d["eps"], mass=d["mass"], name=d["name"])
 
 
 class Executor:
@@ -458,6 +469,7 @@ class Executor:
         self.spec = spec
         self.hand = get_hand(spec.hand)
         self.obj = spec.build_object()
+        self.surface = spec.build_superquadric()
         # A superquadric's grasps were verified against its convex hull, one closest point per
         # link (the generator's verify); judge them the same way. It is exact there (the
         # superquadrics are convex) and 15-40 times faster than the concave-mesh queries.
@@ -516,10 +528,16 @@ class Executor:
         )
         c = scene.contacts(merge_radius=s.merge_radius)
         eps = 0.0
+        normals = c.normals
+        if self.surface is not None and len(c):
+            # The superquadric's own normals, as its generator verified them: Bullet's normal on
+            # the tessellated hull is off by up to several degrees at the rounded edges and
+            # corners, enough to flip a grasp whose contacts sit at the rim of their cones.
+            normals = -self.surface.normals(c.points)
         if len(c) >= 2:
             eps = quality.ferrari_canny_l1(
                 c.points,
-                c.normals,
+                normals,
                 obj.center_of_mass,
                 obj.characteristic_radius,
                 mu=s.mu,
