@@ -637,7 +637,10 @@ def _package_dir() -> Path:
 
 
 def _raised_here(exc: BaseException) -> bool:
-    """Whether ``exc`` was raised by a line of this package (not by numpy, scipy, ...)."""
+    """Whether ``exc`` comes from a ``raise`` statement of this package: one of its checks, not
+    an error of numpy, scipy or a C function called from it (a bug, e.g. mismatched shapes)."""
+    import linecache
+
     tb = exc.__traceback__
     last = None
     while tb is not None:
@@ -645,11 +648,12 @@ def _raised_here(exc: BaseException) -> bool:
         tb = tb.tb_next
     if last is None:
         return False
+    filename = last.tb_frame.f_code.co_filename
     try:
-        Path(last.tb_frame.f_code.co_filename).resolve().relative_to(_package_dir())
+        Path(filename).resolve().relative_to(_package_dir())
     except ValueError:
         return False
-    return True
+    return linecache.getline(filename, last.tb_lineno).lstrip().startswith("raise")
 
 
 def user_error(exc: BaseException) -> str | None:
@@ -657,9 +661,9 @@ def user_error(exc: BaseException) -> str | None:
 
     User errors: :class:`graspgmm.extras.MissingExtraError` and an ``ImportError`` of an
     extra's module; :class:`graspgmm.GraspGmmError`; a ``ValueError`` of a class defined in
-    this package, or a plain ``ValueError`` raised by its own code (a check); an ``OSError``
-    (a file that cannot be read or written). A ``ValueError`` raised inside a dependency, or
-    any other exception, is a bug and keeps its traceback.
+    this package, or a plain ``ValueError`` from a ``raise`` statement of its own (a check); an
+    ``OSError`` (a file that cannot be read or written). A ``ValueError`` raised inside a
+    dependency or a C function, or any other exception, is a bug and keeps its traceback.
     """
     import graspgmm
 
