@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import ast
 import inspect
+import subprocess
+import sys
 from pathlib import Path
+
+import pytest
 
 import graspgmm
 from graspgmm import _core
@@ -78,3 +82,16 @@ def test_classes_and_errors_are_named_after_the_package() -> None:
         if isinstance(obj, type):
             assert obj.__module__ == "graspgmm", name
             assert obj.__qualname__ == name
+
+
+def test_mypy_stubtest_passes(tmp_path) -> None:
+    # stubtest also checks defaults, positional-only markers and @final; mypy is a dev tool.
+    pytest.importorskip("mypy.stubtest")
+    result = subprocess.run(
+        [sys.executable, "-m", "mypy.stubtest", "graspgmm._core"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
