@@ -181,6 +181,13 @@ def test_planners_round_trip_and_plan_bit_for_bit(
             assert np.asarray(x).tobytes() == np.asarray(y).tobytes()
 
 
+def test_planner_pickle_keeps_the_check_switched_off(geometry_model) -> None:
+    planner = graspgmm.Planner(geometry_model, check_geometry=False)
+    for back in _round_trips(planner):
+        assert not back.checks_geometry and back.model.geometry is not None
+        assert not back.plan(_poses(1, 3)[0], IDENTITY).checked
+
+
 def test_planner_pickle_resolves_the_model_sigma(plain_model) -> None:
     doc = plain_model.metadata | {"planner_sigma": 1.7}
     args = {k: getattr(plain_model, k) for k in ("priors", "means", "covariances", "mean")}
