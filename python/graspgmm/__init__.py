@@ -34,6 +34,7 @@ from graspgmm._core import (
     decode_orientation,
     encode_orientation,
     encoding_dim,
+    run_control_loop,
 )
 
 __version__ = "0.1.0"
@@ -55,4 +56,5 @@ __all__ = [
     "decode_orientation",
     "encode_orientation",
     "encoding_dim",
+    "run_control_loop",
 ]

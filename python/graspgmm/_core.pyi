@@ -24,6 +24,7 @@ __all__ = [
     "decode_orientation",
     "encode_orientation",
     "encoding_dim",
+    "run_control_loop",
 ]
 
 __version__: str
@@ -232,3 +233,6 @@ class Planner:
 def encoding_dim(encoding_name: str) -> int: ...
 def encode_orientation(quaternions: ArrayLike, encoding_name: str) -> NDArray[np.float64]: ...
 def decode_orientation(vectors: ArrayLike, encoding_name: str) -> NDArray[np.float64]: ...
+def run_control_loop(
+    planner: Planner, seconds: SupportsFloat = 3.0, rate: SupportsFloat = 1000.0
+) -> dict[str, Any]: ...

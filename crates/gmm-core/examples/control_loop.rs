@@ -5,12 +5,12 @@
 //! cargo run --release -p gmm-core --example control_loop -- [MODEL.json] [--seconds 3] [--rate 1000]
 //! ```
 //! Without a model file it builds a synthetic model of the Barrett airplane's size (K = 55,
-//! position + axis-angle -> spread).
+//! position + axis-angle -> spread). The loop itself is `gmm_core::control_loop`, which Python
+//! reaches as `graspgmm.run_control_loop` (`graspgmm bench --control-loop`).
 
-use std::time::{Duration, Instant};
-
+use gmm_core::control_loop::{conveyor, run_control_loop};
 use gmm_core::synthetic::random_pose_model;
-use gmm_core::{GmmModel, OrientationEncoding, Planner, Workspace};
+use gmm_core::{GmmModel, OrientationEncoding, Planner};
 
 struct Args {
     model: Option<String>,
@@ -75,47 +75,24 @@ fn main() {
             std::process::exit(1);
         }
     };
-    // Everything the loop needs is allocated here, before it starts.
-    let mut ws = Workspace::new(&planner);
-    let ticks = (args.seconds * args.rate) as usize;
-    let mut latency_ns = Vec::with_capacity(ticks);
-    let period = Duration::from_secs_f64(1.0 / args.rate);
-    let (mut projected, mut errors) = (0usize, 0usize);
-    let start = Instant::now();
-    let mut next = start;
-    for tick in 0..ticks {
-        let t = tick as f64 / args.rate;
-        // The object drifts and turns on a conveyor; the hand approaches from above.
-        let (s, c) = (0.25 * t).sin_cos();
-        let object = [0.2 * (0.5 * t).sin(), 0.05 * t, 0.0, 0.0, 0.0, s, c];
-        let hand = [0.0, 0.05 * t, 0.35 - 0.02 * t, 1.0, 0.0, 0.0, 0.0];
-        let t0 = Instant::now();
-        let result = planner.plan(&hand, &object, &mut ws);
-        latency_ns.push(t0.elapsed().as_nanos() as u64);
-        match result {
-            Ok(g) => projected += g.plan.projected as usize,
-            Err(_) => errors += 1,
+    // The loop allocates everything it needs before its first tick.
+    let report = match run_control_loop(&planner, args.rate, args.seconds, conveyor) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(2);
         }
-        // A real controller would now send ws.joints() and the hand pose to the robot.
-        next += period;
-        if let Some(wait) = next.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
-        }
-    }
-    let elapsed = start.elapsed().as_secs_f64();
-    latency_ns.sort_unstable();
-    let pct = |p: f64| latency_ns[((latency_ns.len() as f64 * p) as usize).min(latency_ns.len() - 1)];
+    };
     println!(
-        "{ticks} plans in {elapsed:.2} s at {:.0} Hz ({projected} projected, {errors} errors); last joints {:?}",
-        args.rate,
-        ws.joints()
+        "{} plans in {:.2} s at {:.0} Hz ({} projected, {} errors); last joints {:?}",
+        report.ticks, report.elapsed_s, args.rate, report.projected, report.errors, report.last_joints
     );
     println!(
         "planning latency (ns): median {}  p90 {}  p99 {}  p99.9 {}  max {}",
-        pct(0.5),
-        pct(0.9),
-        pct(0.99),
-        pct(0.999),
-        latency_ns[latency_ns.len() - 1]
+        report.percentile(0.5),
+        report.percentile(0.9),
+        report.percentile(0.99),
+        report.percentile(0.999),
+        report.percentile(1.0)
     );
 }

@@ -86,4 +86,12 @@ pub enum QueryError {
     /// The projection threshold sigma must be positive and finite.
     #[error("sigma must be positive and finite, found {0}")]
     Sigma(f64),
+    /// A control loop's rate and duration must be positive and finite, and their product at most
+    /// the tick limit ([`run_control_loop`](crate::control_loop::run_control_loop)).
+    #[error("control loop needs a positive finite rate and duration with at most {max_ticks} ticks, found {rate_hz} Hz for {seconds} s")]
+    LoopSettings {
+        rate_hz: f64,
+        seconds: f64,
+        max_ticks: usize,
+    },
 }

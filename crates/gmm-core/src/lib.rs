@@ -36,6 +36,7 @@
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 pub mod collision;
+pub mod control_loop;
 pub mod encoding;
 pub mod error;
 mod fastmath;

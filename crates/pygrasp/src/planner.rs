@@ -564,6 +564,11 @@ fn planner_config(
 }
 
 impl PyPlanner {
+    /// The core planner, shared with calls that run without the GIL.
+    pub(crate) fn core(&self) -> Arc<Planner> {
+        Arc::clone(&self.planner)
+    }
+
     fn workspace(&self) -> MutexGuard<'_, Workspace> {
         // A panic cannot leave a workspace half-written in a way that matters: it is scratch.
         self.ws.lock().unwrap_or_else(|p| p.into_inner())
