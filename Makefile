@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
 STAMP := .setup-stamp
 
-.PHONY: setup demo test test-rust test-python lint bench clean
+.PHONY: setup demo test test-rust test-python lint bench fuzz clean
 
 # System packages, then the package itself in editable mode (this builds the Rust extension in
 # release mode) with the test and iCub extras.
@@ -42,6 +42,13 @@ test: setup lint test-rust test-python
 bench: setup
 	cargo bench -p gmm-core --bench planner
 	$(PYTHON) benches/bench_python.py
+
+# The loader and planner fuzz harness (crates/gmm-core/examples/fuzz.rs): FUZZ_INPUTS seeded
+# inputs; prints inputs, accepted, rejected by error kind, panics and NaN answers.
+FUZZ_INPUTS ?= 1000000
+FUZZ_SEED ?= 1
+fuzz:
+	nice -n 10 cargo run --release -q -p gmm-core --example fuzz -- --inputs $(FUZZ_INPUTS) --seed $(FUZZ_SEED)
 
 clean:
 	rm -rf target $(STAMP) python/graspgmm/_core*.so

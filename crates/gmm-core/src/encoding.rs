@@ -14,6 +14,15 @@ use crate::error::QueryError;
 /// quaternion is renormalized; float32 round trips through ROS messages stay well inside it.
 pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
 
+/// Largest position coordinate (metres) a pose may have, and the largest hand-object offset
+/// coordinate the planner accepts. Far beyond any workspace, yet small enough that no product or
+/// sum on the query path can overflow.
+pub const MAX_POSITION: f64 = 1e6;
+
+/// Two rot6 columns count as parallel (no rotation) when the second, scaled to unit length, is
+/// within this distance of the first's line.
+pub const ROT6_PARALLEL_TOLERANCE: f64 = 1e-9;
+
 /// Orientation encodings a model can be trained in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -94,12 +103,52 @@ impl OrientationEncoding {
         Ok(())
     }
 
-    /// Decodes `v[..self.dim()]` into a rotation. Any finite vector decodes to a proper rotation:
-    /// a near-zero axis decodes to identity, and degenerate rot6 columns are completed.
+    /// Decodes `v[..self.dim()]` into a rotation. Any finite Euler vector decodes; an axis-angle
+    /// axis shorter than 1e-12 decodes to identity (a zero rotation); rot6 columns must span a
+    /// plane.
     ///
-    /// Returns [`QueryError::Length`] when `v` is too short and [`QueryError::NonFinite`] on NaN.
+    /// Errors: [`QueryError::Length`] when `v` is too short, [`QueryError::NonFinite`] on NaN or
+    /// infinity, [`QueryError::DegenerateOrientation`] when a rot6 column is zero or the two are
+    /// parallel (within [`ROT6_PARALLEL_TOLERANCE`]).
     #[inline]
     pub fn decode(self, v: &[f64]) -> Result<UnitQuaternion<f64>, QueryError> {
+        let q = match self {
+            Self::Rot6 => {
+                self.check_encoded(v)?;
+                rot6_checked(v)?
+            }
+            _ => self.decode_lenient(v)?,
+        };
+        if !q.coords.iter().all(|x| x.is_finite()) {
+            return Err(QueryError::NonFinite {
+                field: "decoded orientation",
+            });
+        }
+        Ok(q)
+    }
+
+    fn check_encoded(self, v: &[f64]) -> Result<(), QueryError> {
+        let n = self.dim();
+        if v.len() < n {
+            return Err(QueryError::Length {
+                field: "encoded orientation",
+                expected: n,
+                found: v.len(),
+            });
+        }
+        if !v[..n].iter().all(|x| x.is_finite()) {
+            return Err(QueryError::NonFinite {
+                field: "encoded orientation",
+            });
+        }
+        Ok(())
+    }
+
+    /// The planner's decoding of its own projected queries: like [`decode`](Self::decode), but
+    /// degenerate rot6 columns are completed to some rotation rather than refused (a projected
+    /// query lies between the caller's query and a component mean, and always gets a pose).
+    #[inline]
+    pub(crate) fn decode_lenient(self, v: &[f64]) -> Result<UnitQuaternion<f64>, QueryError> {
         let n = self.dim();
         if v.len() < n {
             return Err(QueryError::Length {
@@ -116,8 +165,13 @@ impl OrientationEncoding {
         Ok(match self {
             Self::Euler => UnitQuaternion::from_euler_angles(v[0], v[1], v[2]),
             Self::AxisAngle => {
-                let axis = Vector3::new(v[0], v[1], v[2]);
-                let norm = axis.norm();
+                let mut axis = Vector3::new(v[0], v[1], v[2]);
+                let mut norm = axis.norm();
+                if !norm.is_finite() {
+                    // |axis|² overflowed: the direction is all that matters, so shrink it first.
+                    axis /= axis.amax();
+                    norm = axis.norm();
+                }
                 if norm < 1e-12 {
                     UnitQuaternion::identity()
                 } else {
@@ -150,6 +204,48 @@ fn rot6_to_quaternion(v: &[f64]) -> UnitQuaternion<f64> {
     UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m))
 }
 
+/// Gram–Schmidt on columns that must span a plane. Scale-free: each column is first divided by
+/// its largest entry, so huge and subnormal columns decode like unit ones; when the columns are
+/// of ordinary size the result is bit for bit that of [`rot6_to_quaternion`].
+fn rot6_checked(v: &[f64]) -> Result<UnitQuaternion<f64>, QueryError> {
+    let degenerate = |reason| QueryError::DegenerateOrientation {
+        field: "encoded orientation",
+        reason,
+    };
+    let a1 = Vector3::new(v[0], v[1], v[2]);
+    let a2 = Vector3::new(v[3], v[4], v[5]);
+    let (s1, s2) = (a1.amax(), a2.amax());
+    if s1 == 0.0 || s2 == 0.0 {
+        return Err(degenerate("a rot6 column is zero"));
+    }
+    let (u1, u2) = (a1 / s1, a2 / s2);
+    let b1 = u1.normalize();
+    let u2 = u2 / u2.norm();
+    if (u2 - b1 * b1.dot(&u2)).norm() <= ROT6_PARALLEL_TOLERANCE {
+        return Err(degenerate("the two rot6 columns are parallel"));
+    }
+    // The unscaled path is taken when its own thresholds are met (then it is the old result).
+    let n1 = a1.norm();
+    let plain = n1.is_finite() && n1 > 1e-12 && {
+        let r = a2 - (a1 / n1) * (a1 / n1).dot(&a2);
+        r.norm().is_finite() && r.norm() > 1e-12
+    };
+    if plain {
+        let q = rot6_to_quaternion(v);
+        if (q.coords.norm() - 1.0).abs() <= 1e-12 {
+            return Ok(q);
+        }
+    }
+    // Nearly parallel columns: one Gram–Schmidt pass leaves b2 measurably off orthogonal, the
+    // cross products do not (b3 ∝ b1 × a2, b2 = b3 × b1).
+    let b3 = b1.cross(&u2).normalize();
+    let b2 = b3.cross(&b1);
+    let m = Matrix3::from_columns(&[b1, b2, b3]);
+    Ok(UnitQuaternion::from_rotation_matrix(
+        &Rotation3::from_matrix_unchecked(m),
+    ))
+}
+
 /// A unit vector orthogonal to the unit vector `u`.
 #[inline]
 fn any_orthogonal(u: Vector3<f64>) -> Vector3<f64> {
@@ -163,7 +259,8 @@ fn any_orthogonal(u: Vector3<f64>) -> Vector3<f64> {
 
 /// Checks and converts a 7-vector `(x, y, z, qx, qy, qz, qw)` into an isometry.
 ///
-/// Errors: [`QueryError::Length`], [`QueryError::NonFinite`], or
+/// Errors: [`QueryError::Length`], [`QueryError::NonFinite`],
+/// [`QueryError::OutOfRange`] when a position coordinate exceeds [`MAX_POSITION`] in magnitude, or
 /// [`QueryError::NonUnitQuaternion`] when `| |q| − 1 | > QUATERNION_NORM_TOLERANCE`.
 #[inline]
 pub fn pose_from_slice(field: &'static str, pose: &[f64]) -> Result<Isometry3<f64>, QueryError> {
@@ -176,6 +273,13 @@ pub fn pose_from_slice(field: &'static str, pose: &[f64]) -> Result<Isometry3<f6
     }
     if !pose.iter().all(|x| x.is_finite()) {
         return Err(QueryError::NonFinite { field });
+    }
+    if let Some(&value) = pose[..3].iter().find(|x| x.abs() > MAX_POSITION) {
+        return Err(QueryError::OutOfRange {
+            field,
+            value,
+            bound: MAX_POSITION,
+        });
     }
     let q = Quaternion::new(pose[6], pose[3], pose[4], pose[5]);
     let norm = q.norm();
@@ -248,13 +352,51 @@ mod tests {
     }
 
     #[test]
-    fn degenerate_rot6_still_decodes() {
-        let r = OrientationEncoding::Rot6.decode(&[0.0; 6]).unwrap();
+    fn degenerate_rot6_is_refused_but_the_planner_completes_it() {
+        for v in [
+            [0.0; 6],
+            [1.0, 0.0, 0.0, 2.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+        ] {
+            let e = OrientationEncoding::Rot6.decode(&v).unwrap_err();
+            assert!(matches!(e, QueryError::DegenerateOrientation { .. }), "{e}");
+        }
+        // The planner's own projected queries still decode (unchanged behaviour).
+        let r = OrientationEncoding::Rot6.decode_lenient(&[0.0; 6]).unwrap();
         assert!((r.quaternion().norm() - 1.0).abs() < 1e-12);
         let r = OrientationEncoding::Rot6
-            .decode(&[1.0, 0.0, 0.0, 2.0, 0.0, 0.0])
+            .decode_lenient(&[1.0, 0.0, 0.0, 2.0, 0.0, 0.0])
             .unwrap();
         assert!((r * Vector3::x() - Vector3::x()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn strict_rot6_matches_the_planner_decoding_bit_for_bit_on_ordinary_columns() {
+        let v = [0.3, -0.2, 0.9, 0.1, 0.95, 0.2];
+        let (a, b) = (
+            OrientationEncoding::Rot6.decode(&v).unwrap(),
+            OrientationEncoding::Rot6.decode_lenient(&v).unwrap(),
+        );
+        assert_eq!(a.coords, b.coords);
+        // Scaling a column changes nothing, even to the edges of the f64 range.
+        let huge = [3e307, -2e307, 9e307, 1e-310, 9.5e-310, 2e-310];
+        let c = OrientationEncoding::Rot6.decode(&huge).unwrap();
+        assert!(c.angle_to(&a) < 1e-9, "{}", c.angle_to(&a));
+    }
+
+    #[test]
+    fn positions_beyond_the_bound_are_out_of_range() {
+        let mut p = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+        p[1] = MAX_POSITION;
+        assert!(pose_from_slice("hand_pose", &p).is_ok());
+        p[1] = -1e200;
+        assert!(matches!(
+            pose_from_slice("hand_pose", &p),
+            Err(QueryError::OutOfRange {
+                field: "hand_pose",
+                ..
+            })
+        ));
     }
 
     #[test]

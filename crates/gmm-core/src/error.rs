@@ -2,6 +2,17 @@
 
 use thiserror::Error;
 
+/// A number for a message: plain decimals for ordinary magnitudes, scientific notation for huge
+/// and tiny ones (`1e308`, not 309 digits), so that every message stays one readable line.
+pub(crate) fn num(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 || !a.is_finite() || (1e-4..1e6).contains(&a) {
+        v.to_string()
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// Why a model could not be built, loaded or saved.
 ///
 /// Returned by [`GmmModel::new`](crate::GmmModel::new), [`GmmModel::from_json`](crate::GmmModel::from_json),
@@ -48,15 +59,67 @@ pub enum ModelError {
     #[error("`{field}` is invalid: {reason}")]
     Geometry { field: String, reason: String },
     /// A per-dimension normalization scale is zero or negative.
-    #[error("`normalization.scale[{index}]` must be positive, found {value}")]
+    #[error("`normalization.scale[{index}]` must be positive, found {}", num(*.value))]
     Scale { index: usize, value: f64 },
+    /// A finite number is too large or too small to plan with: a normalization scale outside
+    /// [`MIN_SCALE`](crate::model::MIN_SCALE)`..=`[`MAX_SCALE`](crate::model::MAX_SCALE), a
+    /// normalization mean or a component mean beyond [`MAX_MEAN`](crate::model::MAX_MEAN) in
+    /// magnitude, or a geometry length beyond [`MAX_POSITION`](crate::MAX_POSITION).
+    #[error("`{field}{index}` = {} is outside the supported range {range}", num(*.value))]
+    OutOfRange {
+        field: String,
+        index: String,
+        value: f64,
+        range: String,
+    },
+    /// A quantity the planner precomputes from a component (inverse Cholesky factor,
+    /// log-determinant, regression matrix, conditional covariance, log-weight) is not finite, or
+    /// a query within the documented bounds would overflow it.
+    #[error("`{field}` cannot be planned with: {reason}")]
+    Unplannable { field: String, reason: String },
+    /// The file or text is larger than [`MAX_MODEL_BYTES`](crate::model::MAX_MODEL_BYTES); checked
+    /// before it is read.
+    #[error("model is {size} bytes, more than the limit of {limit} bytes")]
+    TooLarge { size: u64, limit: u64 },
+}
+
+/// Why a [`PlannerConfig`](crate::PlannerConfig) is refused: a setting out of its documented
+/// range. Returned by [`PlannerConfig::validate`](crate::PlannerConfig::validate) and
+/// [`Planner::with_config`](crate::Planner::with_config); the model is not at fault.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// `field` is outside `range` (the message states the whole valid range).
+    #[error("planner setting `{field}` must be {range}, found {found}")]
+    OutOfRange {
+        field: &'static str,
+        range: String,
+        found: String,
+    },
+}
+
+/// Why a planner could not be built: the model or the settings.
+///
+/// Returned by [`Planner::with_config`](crate::Planner::with_config).
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum PlannerError {
+    /// The model cannot be planned with (its geometry does not compile, a query block is not
+    /// positive definite).
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// A setting is out of range.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
 }
 
 /// Why a single query could not be planned.
 ///
 /// Returned from the query path ([`Planner::plan`](crate::Planner::plan),
-/// [`Planner::plan_query`](crate::Planner::plan_query)). These are checked before any arithmetic,
-/// so a rejected query costs a few nanoseconds and leaves the workspace usable.
+/// [`Planner::plan_query`](crate::Planner::plan_query)) and by
+/// [`OrientationEncoding::decode`](crate::OrientationEncoding::decode). Inputs are checked before
+/// any arithmetic, so a rejected query costs a few nanoseconds and leaves the workspace usable;
+/// [`QueryError::NonFiniteResult`] is the one check made after it.
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum QueryError {
@@ -64,7 +127,7 @@ pub enum QueryError {
     #[error("`{field}` contains a non-finite value")]
     NonFinite { field: &'static str },
     /// A quaternion is far from unit length (see [`QUATERNION_NORM_TOLERANCE`](crate::QUATERNION_NORM_TOLERANCE)).
-    #[error("`{field}` quaternion has norm {norm}, expected 1 (x, y, z, w)")]
+    #[error("`{field}` quaternion has norm {}, expected 1 (x, y, z, w)", num(*.norm))]
     NonUnitQuaternion { field: &'static str, norm: f64 },
     /// A slice has the wrong length.
     #[error("`{field}` has length {found}, expected {expected}")]
@@ -86,4 +149,25 @@ pub enum QueryError {
     /// The projection threshold sigma must be positive and finite.
     #[error("sigma must be positive and finite, found {0}")]
     Sigma(f64),
+    /// A finite number beyond the documented bound of `field`: a pose position or the hand-object
+    /// offset beyond [`MAX_POSITION`](crate::MAX_POSITION) metres, a
+    /// [`plan_query`](crate::Planner::plan_query) value beyond
+    /// [`MAX_QUERY`](crate::MAX_QUERY) in the model's units.
+    #[error("`{field}` has a value {} beyond the supported magnitude {}", num(*.value), num(*.bound))]
+    OutOfRange {
+        field: &'static str,
+        value: f64,
+        bound: f64,
+    },
+    /// An encoded orientation that names no rotation: rot6 columns that are zero or parallel
+    /// (within [`ROT6_PARALLEL_TOLERANCE`](crate::encoding::ROT6_PARALLEL_TOLERANCE)).
+    #[error("`{field}` does not encode a rotation: {reason}")]
+    DegenerateOrientation {
+        field: &'static str,
+        reason: &'static str,
+    },
+    /// The plan produced a non-finite `field` (a safety net: inputs within the documented bounds
+    /// on a model that loaded never get here). No grasp is reported.
+    #[error("the plan's `{field}` is not finite; no grasp is reported")]
+    NonFiniteResult { field: &'static str },
 }

@@ -168,11 +168,22 @@ fn err(field: impl Into<String>, reason: impl Into<String>) -> ModelError {
     }
 }
 
+/// Every number of the section (lengths in metres, joint values, ratios) is finite and at most
+/// [`MAX_POSITION`](crate::MAX_POSITION) in magnitude, so that forward kinematics cannot overflow.
 fn finite(field: &str, v: &[f64]) -> Result<(), ModelError> {
-    if v.iter().all(|x| x.is_finite()) {
-        Ok(())
-    } else {
-        Err(err(field, "contains NaN or infinity"))
+    if !v.iter().all(|x| x.is_finite()) {
+        return Err(err(field, "contains NaN or infinity"));
+    }
+    match v.iter().find(|x| x.abs() > crate::MAX_POSITION) {
+        Some(x) => Err(err(
+            field,
+            format!(
+                "value {} is beyond the supported magnitude {:e}",
+                crate::error::num(*x),
+                crate::MAX_POSITION
+            ),
+        )),
+        None => Ok(()),
     }
 }
 
@@ -228,7 +239,8 @@ impl GeometrySpec {
 
     /// Validates the section against a model with `n_outputs` regressed joints and (if set) the
     /// hand name of its metadata; normalizes quaternions and axes. Errors with
-    /// [`ModelError::Geometry`] naming the field.
+    /// [`ModelError::Geometry`] naming the field (also for a number beyond
+    /// [`MAX_POSITION`](crate::MAX_POSITION) in magnitude).
     pub fn validate(&mut self, n_outputs: usize, hand_name: Option<&str>) -> Result<(), ModelError> {
         let h = &mut self.hand;
         if let Some(name) = hand_name {
@@ -299,6 +311,7 @@ impl GeometrySpec {
                 JointValue::Constant(c) if !c.is_finite() => {
                     return Err(err(f("value"), "constant is not finite"))
                 }
+                JointValue::Constant(c) => finite(&f("value"), &[c])?,
                 JointValue::Follow { joint, ratio, offset } => {
                     if joint >= kinds.len() || matches!(kinds[joint], JointValue::Follow { .. }) {
                         return Err(err(

@@ -46,10 +46,15 @@ pub mod planner;
 pub mod synthetic;
 
 pub use collision::{CheckWorkspace, HandObjectGeometry};
-pub use encoding::{pose_from_slice, pose_to_array, OrientationEncoding, QUATERNION_NORM_TOLERANCE};
-pub use error::{ModelError, QueryError};
+pub use encoding::{
+    pose_from_slice, pose_to_array, OrientationEncoding, MAX_POSITION, QUATERNION_NORM_TOLERANCE,
+};
+pub use error::{ConfigError, ModelError, PlannerError, QueryError};
 pub use geometry::GeometrySpec;
-pub use model::{GmmModel, Metadata, Normalization, SCHEMA_VERSION};
+pub use model::{
+    GmmModel, Metadata, Normalization, MAX_MEAN, MAX_MODEL_BYTES, MAX_SCALE, MIN_SCALE, SCHEMA_VERSION,
+};
 pub use planner::{
     CheckOutcome, Grasp, Planner, PlannerConfig, QueryPlan, Workspace, MAX_ATTEMPTS, MAX_BACKOFF_STEPS,
+    MAX_DISTANCE_SETTING, MAX_QUERY,
 };

@@ -19,8 +19,26 @@ const SYMMETRY_TOLERANCE: f64 = 1e-8;
 /// Tolerance on `|Σ p_k − 1|`.
 const PRIOR_SUM_TOLERANCE: f64 = 1e-6;
 
-/// Descriptive metadata that travels with a model. Unknown keys are kept as they are, so fitting
-/// can record BIC, cross-validation scores or dataset hashes without a schema change.
+/// Largest model file or JSON text [`GmmModel::load`] and [`GmmModel::from_json`] read: 64 MiB,
+/// checked before reading. Models with geometry are a few MiB at most.
+pub const MAX_MODEL_BYTES: u64 = 64 << 20;
+/// Smallest normalization scale. Fitting never writes a smaller one (it gives a dimension with
+/// less spread than 1e-12 the scale 1).
+pub const MIN_SCALE: f64 = 1e-12;
+/// Largest normalization scale.
+pub const MAX_SCALE: f64 = 1e12;
+/// Largest magnitude of a normalization mean (model units) and of a component mean (normalized
+/// space).
+pub const MAX_MEAN: f64 = 1e6;
+/// Largest Mahalanobis distance a query within [`MAX_QUERY`](crate::MAX_QUERY) may reach: its
+/// square, summed over components, stays far from overflow.
+const MAX_DISTANCE_BOUND: f64 = 1e150;
+/// Largest predicted joint or joint covariance entry a query within the bound may produce.
+const MAX_OUTPUT_BOUND: f64 = 1e300;
+
+/// Descriptive metadata that travels with a model. Free-form by design: keys other than the typed
+/// ones are user data, kept as they are, so fitting can record BIC, cross-validation scores or
+/// dataset hashes without a schema change. The typed keys must have their documented types.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Metadata {
     /// Hand name, as the Python hand registry knows it (`"barrett"`, `"icub"`).
@@ -42,10 +60,14 @@ pub struct Metadata {
     pub extra: Map<String, Value>,
 }
 
-/// Per-dimension affine normalization: `x_normalized = (x − mean) / scale`.
+/// Per-dimension affine normalization: `x_normalized = (x − mean) / scale`. In a model file, any
+/// key besides `mean` and `scale` is refused.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Normalization {
+    /// Per-dimension shift, model units, magnitude at most [`MAX_MEAN`].
     pub mean: Vec<f64>,
+    /// Per-dimension scale, in [`MIN_SCALE`]`..=`[`MAX_SCALE`].
     pub scale: Vec<f64>,
 }
 
@@ -76,7 +98,10 @@ struct ModelFile {
 ///
 /// Invariants, checked by [`GmmModel::new`]: all numbers finite; priors positive and summing to 1;
 /// covariances symmetric positive definite; query and output dimensions disjoint and in range;
-/// a pose model has `3 + encoding.dim()` query dimensions; scales positive.
+/// a pose model has `3 + encoding.dim()` query dimensions; scales in
+/// [`MIN_SCALE`]`..=`[`MAX_SCALE`], means at most [`MAX_MEAN`] in magnitude; and every quantity
+/// the planner precomputes is finite, with no query within [`MAX_QUERY`](crate::MAX_QUERY) able
+/// to overflow it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GmmModel {
     k: usize,
@@ -121,7 +146,12 @@ impl GmmModel {
     /// * `query_dims`, `output_dims`: indices into the `D` dimensions.
     /// * `normalization`: `mean` and `scale`, each of length `D`.
     ///
-    /// Errors: a [`ModelError`] naming the first offending field.
+    /// Errors: a [`ModelError`] naming the first offending field: [`ModelError::Shape`],
+    /// [`ModelError::NonFinite`], [`ModelError::Priors`], [`ModelError::Dims`],
+    /// [`ModelError::Scale`] (not positive), [`ModelError::OutOfRange`] (a scale or mean beyond
+    /// its bound), [`ModelError::Covariance`] (not symmetric positive definite),
+    /// [`ModelError::Unplannable`] (a precomputed quantity not finite, or overflowing for some
+    /// query within the bound).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         priors: Vec<f64>,
@@ -162,13 +192,13 @@ impl GmmModel {
         })?;
         if let Some(i) = priors.iter().position(|&p| p <= 0.0) {
             return Err(ModelError::Priors {
-                reason: format!("priors[{i}] = {} is not positive", priors[i]),
+                reason: format!("priors[{i}] = {} is not positive", crate::error::num(priors[i])),
             });
         }
         let sum: f64 = priors.iter().sum();
         if (sum - 1.0).abs() > PRIOR_SUM_TOLERANCE {
             return Err(ModelError::Priors {
-                reason: format!("they sum to {sum}, not 1"),
+                reason: format!("they sum to {}, not 1", crate::error::num(sum)),
             });
         }
         validate_dims(d, &query_dims, &output_dims, orientation_encoding)?;
@@ -186,6 +216,30 @@ impl GmmModel {
                 value: normalization.scale[i],
             });
         }
+        let range = format!("{MIN_SCALE:e}..={MAX_SCALE:e}");
+        check_range(
+            "normalization.scale",
+            &normalization.scale,
+            &range,
+            |i| format!("[{i}]"),
+            |s| (MIN_SCALE..=MAX_SCALE).contains(&s),
+        )?;
+        let range = format!("-{MAX_MEAN:e}..={MAX_MEAN:e}");
+        let in_mean = |m: f64| m.abs() <= MAX_MEAN;
+        check_range(
+            "normalization.mean",
+            &normalization.mean,
+            &range,
+            |i| format!("[{i}]"),
+            in_mean,
+        )?;
+        check_range(
+            "means",
+            &means,
+            &range,
+            |i| format!("[{}][{}]", i / d, i % d),
+            in_mean,
+        )?;
         for c in 0..k {
             let cov = &mut covariances[c * d * d..(c + 1) * d * d];
             symmetrize_checked(c, d, cov)?;
@@ -201,7 +255,7 @@ impl GmmModel {
                 });
             }
         }
-        Ok(Self {
+        let model = Self {
             k,
             d,
             priors,
@@ -213,7 +267,95 @@ impl GmmModel {
             normalization,
             metadata,
             geometry: None,
-        })
+        };
+        model.check_plannable()?;
+        Ok(model)
+    }
+
+    /// Refuses a model whose planner precomputations are not finite, or would overflow for some
+    /// query within [`MAX_QUERY`](crate::MAX_QUERY): bounds every Mahalanobis distance and every
+    /// regressed output over that box (the projected query lies between the query and a mean, so
+    /// it stays in the box widened by the largest mean).
+    fn check_plannable(&self) -> Result<(), ModelError> {
+        let (qd, od) = (&self.query_dims, &self.output_dims);
+        let norm = &self.normalization;
+        let log_2pi = (2.0 * std::f64::consts::PI).ln();
+        // |q_j| (normalized) for any query or projected query within the bound.
+        let q_bound: Vec<f64> = qd
+            .iter()
+            .map(|&i| {
+                let widest_mean = (0..self.k).map(|c| self.mean(c)[i].abs()).fold(0.0, f64::max);
+                (crate::MAX_QUERY + norm.mean[i].abs()) / norm.scale[i] + widest_mean
+            })
+            .collect();
+        for c in 0..self.k {
+            let field = || format!("covariances[{c}]");
+            let unplannable = |reason: String| ModelError::Unplannable {
+                field: field(),
+                reason,
+            };
+            let cond = linalg::condition(self.covariance(c), self.d, qd, od)
+                .map_err(|reason| ModelError::Covariance { component: c, reason })?;
+            let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+            if !finite(&cond.whitening) {
+                return Err(unplannable(
+                    "the inverse Cholesky factor of its query block is not finite".into(),
+                ));
+            }
+            if !cond.log_det.is_finite() {
+                return Err(unplannable(
+                    "the log-determinant of its query block is not finite".into(),
+                ));
+            }
+            if !finite(&cond.regression) || !finite(&cond.conditional_cov) {
+                return Err(unplannable(
+                    "its regression of the outputs on the query is not finite".into(),
+                ));
+            }
+            let log_weight = self.priors[c].ln() - 0.5 * (qd.len() as f64 * log_2pi + cond.log_det);
+            if !log_weight.is_finite() {
+                return Err(ModelError::Unplannable {
+                    field: format!("priors[{c}]"),
+                    reason: "its log-weight is not finite".into(),
+                });
+            }
+            let mu = self.mean(c);
+            let dq = qd.len();
+            // |q_j − μ_j| over the box.
+            let offset: Vec<f64> = (0..dq).map(|j| q_bound[j] + mu[qd[j]].abs()).collect();
+            let distance: f64 = (0..dq)
+                .map(|i| {
+                    (0..=i)
+                        .map(|j| cond.whitening[i * dq + j].abs() * offset[j])
+                        .sum::<f64>()
+                })
+                .sum();
+            // NaN (from an infinite factor) fails this too.
+            if distance.is_nan() || distance > MAX_DISTANCE_BOUND {
+                return Err(unplannable(format!(
+                    "a query within ±{:e} may be {distance:e} standard deviations from it, beyond {MAX_DISTANCE_BOUND:e}",
+                    crate::MAX_QUERY
+                )));
+            }
+            let dout = od.len();
+            for o in 0..dout {
+                let a = &cond.regression[o * dq..(o + 1) * dq];
+                let reach: f64 = a.iter().zip(&offset).map(|(x, y)| x.abs() * y).sum();
+                let s = norm.scale[od[o]];
+                let joint = (mu[od[o]].abs() + reach) * s + norm.mean[od[o]].abs();
+                let spread = (0..dout)
+                    .map(|p| cond.conditional_cov[o * dout + p].abs() * s * norm.scale[od[p]])
+                    .fold(0.0, f64::max);
+                if joint.is_nan() || spread.is_nan() || joint.max(spread) > MAX_OUTPUT_BOUND {
+                    return Err(unplannable(format!(
+                        "output {o} regressed at a query within ±{:e} may reach {:e}, beyond {MAX_OUTPUT_BOUND:e}",
+                        crate::MAX_QUERY,
+                        joint.max(spread)
+                    )));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Attaches (or with `None` removes) the hand and object geometry, validated against this
@@ -236,7 +378,13 @@ impl GmmModel {
     }
 
     /// Parses and validates a model from JSON text.
+    ///
+    /// Errors: [`ModelError::TooLarge`] for text longer than [`MAX_MODEL_BYTES`] (checked first),
+    /// [`ModelError::Json`] for malformed JSON, a wrong type or an unknown key (at the top level,
+    /// in `normalization` and in `geometry`), [`ModelError::UnsupportedSchema`], then the errors of
+    /// [`new`](Self::new) and [`with_geometry`](Self::with_geometry).
     pub fn from_json(text: &str) -> Result<Self, ModelError> {
+        check_size(text.len() as u64)?;
         let de = &mut serde_json::Deserializer::from_str(text);
         let file: ModelFile = serde_path_to_error::deserialize(de).map_err(|e| ModelError::Json {
             field: e.path().to_string(),
@@ -324,27 +472,63 @@ impl GmmModel {
     }
 
     /// Reads and validates a model file.
+    ///
+    /// Errors: [`ModelError::Io`] when the file cannot be read, [`ModelError::TooLarge`] when it
+    /// is larger than [`MAX_MODEL_BYTES`] (checked before reading, and again while reading, for
+    /// files whose size the file system does not report), [`ModelError::Json`] when it is not
+    /// UTF-8 text, then the errors of [`from_json`](Self::from_json).
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ModelError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_json(&text)
-    }
-
-    /// Writes the model file atomically (a temporary file renamed over the target), so that a
-    /// crash mid-write never leaves a truncated model behind.
-    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), ModelError> {
+        use std::io::Read;
         let path = path.as_ref();
         let io = |source| ModelError::Io {
             path: path.display().to_string(),
             source,
         };
-        let mut tmp = path.as_os_str().to_owned();
-        tmp.push(".tmp");
-        std::fs::write(&tmp, self.to_json()).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        let file = std::fs::File::open(path).map_err(io)?;
+        check_size(file.metadata().map_err(io)?.len())?;
+        let mut bytes = Vec::new();
+        file.take(MAX_MODEL_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(io)?;
+        check_size(bytes.len() as u64)?;
+        let text = String::from_utf8(bytes).map_err(|e| ModelError::Json {
+            field: ".".into(),
+            message: format!(
+                "the file is not UTF-8 text (invalid byte at offset {}): not a model file",
+                e.utf8_error().valid_up_to()
+            ),
+        })?;
+        Self::from_json(&text)
+    }
+
+    /// Writes the model file atomically: to a new temporary file with a unique name in the
+    /// target's folder, then renamed over the target, so that a crash mid-write never leaves a
+    /// truncated model behind and concurrent saves to one path never share a temporary file.
+    /// The temporary file is removed when the write or the rename fails; no folder is created.
+    ///
+    /// Errors: [`ModelError::Io`] when the folder does not exist or is not writable, or the
+    /// target cannot be replaced (it is a folder, say).
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), ModelError> {
+        use std::io::Write;
+        let path = path.as_ref();
+        let io = |source| ModelError::Io {
+            path: path.display().to_string(),
+            source,
+        };
+        let (tmp, mut file) = create_temp_beside(path).map_err(io)?;
+        let written = file
+            .write_all(self.to_json().as_bytes())
+            .and_then(|()| file.sync_all())
+            .and_then(|()| {
+                drop(file);
+                std::fs::rename(&tmp, path)
+            });
+        if let Err(e) = written {
+            // Best effort: the error that matters is the write's or the rename's.
+            let _ = std::fs::remove_file(&tmp);
+            return Err(io(e));
+        }
+        Ok(())
     }
 
     /// Number of components `K`.
@@ -410,6 +594,65 @@ impl GmmModel {
     }
 }
 
+fn check_size(size: u64) -> Result<(), ModelError> {
+    if size > MAX_MODEL_BYTES {
+        return Err(ModelError::TooLarge {
+            size,
+            limit: MAX_MODEL_BYTES,
+        });
+    }
+    Ok(())
+}
+
+fn check_range(
+    field: &str,
+    values: &[f64],
+    range: &str,
+    index: impl Fn(usize) -> String,
+    ok: impl Fn(f64) -> bool,
+) -> Result<(), ModelError> {
+    match values.iter().position(|&v| !ok(v)) {
+        Some(i) => Err(ModelError::OutOfRange {
+            field: field.to_string(),
+            index: index(i),
+            value: values[i],
+            range: range.to_string(),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Creates `.<name>.<pid>-<n>.tmp` beside `path`, with a name no other save of this process (`n`
+/// counts them) or of another process (`pid`) uses; `create_new` refuses a leftover of the same
+/// name, and the next `n` is tried.
+fn create_temp_beside(path: &Path) -> std::io::Result<(std::path::PathBuf, std::fs::File)> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let name = path
+        .file_name()
+        .ok_or_else(|| std::io::Error::new(std::io::ErrorKind::InvalidInput, "the path names no file"))?;
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    loop {
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let mut tmp_name = std::ffi::OsString::from(".");
+        tmp_name.push(name);
+        tmp_name.push(format!(".{}-{n}.tmp", std::process::id()));
+        let tmp = dir.join(tmp_name);
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+        {
+            Ok(f) => return Ok((tmp, f)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e),
+        }
+    }
+}
+
 fn validate_dims(
     d: usize,
     query_dims: &[usize],
@@ -465,7 +708,11 @@ fn symmetrize_checked(component: usize, d: usize, m: &mut [f64]) -> Result<(), M
             if (a - b).abs() > SYMMETRY_TOLERANCE * scale {
                 return Err(ModelError::Covariance {
                     component,
-                    reason: format!("entry ({i}, {j}) = {a} but ({j}, {i}) = {b}"),
+                    reason: format!(
+                        "entry ({i}, {j}) = {} but ({j}, {i}) = {}",
+                        crate::error::num(a),
+                        crate::error::num(b)
+                    ),
                 });
             }
             let avg = 0.5 * (a + b);

@@ -19,8 +19,8 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::math::{Pose, Rotation, Vector};
 
 use crate::collision::{CheckWorkspace, HandObjectGeometry};
-use crate::encoding::{pose_from_slice, pose_to_array, OrientationEncoding};
-use crate::error::{ModelError, QueryError};
+use crate::encoding::{pose_from_slice, pose_to_array, OrientationEncoding, MAX_POSITION};
+use crate::error::{ConfigError, ModelError, PlannerError, QueryError};
 use crate::fastmath;
 use crate::linalg;
 use crate::model::GmmModel;
@@ -55,6 +55,14 @@ impl Simd {
 pub const MAX_ATTEMPTS: usize = 16;
 /// Most back-off repairs per try ([`PlannerConfig::backoff_steps`]).
 pub const MAX_BACKOFF_STEPS: usize = 8;
+/// Largest value (m) of the distance settings [`PlannerConfig::max_penetration`],
+/// [`PlannerConfig::clearance_horizon`] and [`PlannerConfig::backoff_margin`].
+pub const MAX_DISTANCE_SETTING: f64 = 1e6;
+/// Largest magnitude of a [`Planner::plan_query`] value, in the model's units (metres and the
+/// encoding's numbers for a pose model). Pose queries built by [`Planner::plan`] always stay
+/// within it ([`MAX_POSITION`]); a model that loads is checked to plan any query within it
+/// without overflow.
+pub const MAX_QUERY: f64 = 1e6;
 
 /// Planner settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,32 +117,35 @@ impl PlannerConfig {
         }
     }
 
-    fn validate(&self) -> Result<(), ModelError> {
-        let bad = |field: &str, reason: String| {
-            Err(ModelError::Dims {
-                field: field.into(),
-                reason,
-            })
+    /// Checks every setting against its documented range.
+    ///
+    /// Errors: [`ConfigError::OutOfRange`] naming the first setting out of range, with the whole
+    /// valid range: `sigma` positive and finite, `max_attempts` an integer from 1 to
+    /// [`MAX_ATTEMPTS`], `backoff_steps` from 0 to [`MAX_BACKOFF_STEPS`], the distances from 0 to
+    /// [`MAX_DISTANCE_SETTING`] metres.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |field: &'static str, range: String, found: String| {
+            Err(ConfigError::OutOfRange { field, range, found })
         };
         if !(self.sigma.is_finite() && self.sigma > 0.0) {
             return bad(
                 "sigma",
-                format!("must be positive and finite, found {}", self.sigma),
+                "a positive finite number".into(),
+                crate::error::num(self.sigma),
             );
         }
         if !(1..=MAX_ATTEMPTS).contains(&self.max_attempts) {
             return bad(
                 "max_attempts",
-                format!("must be in 1..={MAX_ATTEMPTS}, found {}", self.max_attempts),
+                format!("an integer from 1 to {MAX_ATTEMPTS}"),
+                self.max_attempts.to_string(),
             );
         }
         if self.backoff_steps > MAX_BACKOFF_STEPS {
             return bad(
                 "backoff_steps",
-                format!(
-                    "must be at most {MAX_BACKOFF_STEPS}, found {}",
-                    self.backoff_steps
-                ),
+                format!("an integer from 0 to {MAX_BACKOFF_STEPS}"),
+                self.backoff_steps.to_string(),
             );
         }
         for (name, v) in [
@@ -142,8 +153,12 @@ impl PlannerConfig {
             ("clearance_horizon", self.clearance_horizon),
             ("backoff_margin", self.backoff_margin),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(name, format!("must be finite and non-negative, found {v}"));
+            if !(v.is_finite() && (0.0..=MAX_DISTANCE_SETTING).contains(&v)) {
+                return bad(
+                    name,
+                    format!("a distance from 0 to {MAX_DISTANCE_SETTING:e} m"),
+                    crate::error::num(v),
+                );
             }
         }
         Ok(())
@@ -376,6 +391,39 @@ fn from_parry(p: &Pose) -> Isometry3<f64> {
     )
 }
 
+/// A caller's isometry: finite, positions within [`MAX_POSITION`].
+#[inline]
+fn check_isometry(field: &'static str, p: &Isometry3<f64>) -> Result<(), QueryError> {
+    let t = &p.translation.vector;
+    if !(t.iter().all(|x| x.is_finite()) && p.rotation.coords.iter().all(|x| x.is_finite())) {
+        return Err(QueryError::NonFinite { field });
+    }
+    if let Some(&value) = t.iter().find(|x| x.abs() > MAX_POSITION) {
+        return Err(QueryError::OutOfRange {
+            field,
+            value,
+            bound: MAX_POSITION,
+        });
+    }
+    Ok(())
+}
+
+/// The last check of the query path: nothing non-finite is returned as an answer.
+#[inline]
+fn check_result(plan: &QueryPlan, ws: &Workspace) -> Result<(), QueryError> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    if !(plan.mahalanobis.is_finite() && plan.membership.is_finite()) {
+        return Err(QueryError::NonFiniteResult { field: "membership" });
+    }
+    if !finite(&ws.q_star) {
+        return Err(QueryError::NonFiniteResult { field: "query_star" });
+    }
+    if !(finite(&ws.joints) && finite(&ws.joints_cov)) {
+        return Err(QueryError::NonFiniteResult { field: "joints" });
+    }
+    Ok(())
+}
+
 /// One entry of a block of [`LANES`] components.
 type Block = [f64; LANES];
 
@@ -392,15 +440,28 @@ impl Planner {
     /// Precomputes a planner with the default configuration, and the σ the model was
     /// validated with ([`Metadata::planner_sigma`](crate::model::Metadata::planner_sigma); 1,
     /// the paper's, when it has none).
+    ///
+    /// Errors: as [`with_config`](Self::with_config), a [`ModelError`] (the default settings are
+    /// valid, and the model's σ was checked when it loaded).
     pub fn new(model: GmmModel) -> Result<Self, ModelError> {
         let config = PlannerConfig::for_model(&model);
-        Self::with_config(model, config)
+        Self::with_config(model, config).map_err(|e| match e {
+            PlannerError::Model(e) => e,
+            PlannerError::Config(e) => ModelError::Dims {
+                field: "metadata.planner_sigma".into(),
+                reason: e.to_string(),
+            },
+        })
     }
 
-    /// Precomputes a planner. Errors with [`ModelError::Covariance`] when a query block is not
-    /// positive definite, with [`ModelError::Dims`] on a config value out of range, and with
-    /// [`ModelError::Geometry`] when the model's geometry cannot be compiled.
-    pub fn with_config(model: GmmModel, config: PlannerConfig) -> Result<Self, ModelError> {
+    /// Precomputes a planner.
+    ///
+    /// Errors: [`PlannerError::Config`] when a setting is out of range
+    /// ([`PlannerConfig::validate`]); [`PlannerError::Model`] with [`ModelError::Covariance`] when
+    /// a query block is not positive definite, [`ModelError::Geometry`] when the model's geometry
+    /// cannot be compiled. (A [`GmmModel`] has already been checked to be plannable:
+    /// [`ModelError::Unplannable`] is raised when it is built or loaded.)
+    pub fn with_config(model: GmmModel, config: PlannerConfig) -> Result<Self, PlannerError> {
         config.validate()?;
         let geometry = match model.geometry() {
             Some(spec) if config.check_geometry => Some(HandObjectGeometry::new(spec)?),
@@ -519,7 +580,7 @@ impl Planner {
             for (j, &i) in joints.iter_mut().zip(od) {
                 *j = x(i);
             }
-            let Ok(rotation) = encoding.decode(&q[3..]) else {
+            let Ok(rotation) = encoding.decode_lenient(&q[3..]) else {
                 continue;
             };
             let pose = Isometry3::from_parts(Translation3::new(q[0], q[1], q[2]), rotation);
@@ -570,8 +631,11 @@ impl Planner {
     /// [`plan_query`](Self::plan_query), decoded, and returned in the world frame. Joints are in
     /// `ws.joints()` and `ws.joints_cov()`.
     ///
-    /// Errors: [`QueryError`] for malformed poses (wrong length, non-finite, non-unit quaternion),
-    /// a plain-vector model, or a workspace of another planner. Never panics.
+    /// Errors: [`QueryError`] for malformed poses (wrong length, non-finite, non-unit quaternion,
+    /// [`QueryError::OutOfRange`] for a position or a hand-object offset coordinate beyond
+    /// [`MAX_POSITION`] metres), a plain-vector model, or a workspace of another planner;
+    /// [`QueryError::NonFiniteResult`] instead of a grasp with a non-finite number in it. Never
+    /// panics. After an error the workspace's outputs are unspecified.
     #[inline]
     pub fn plan(
         &self,
@@ -584,7 +648,8 @@ impl Planner {
         self.plan_isometry(&hand, &object, ws)
     }
 
-    /// [`plan`](Self::plan) for callers that already hold nalgebra isometries.
+    /// [`plan`](Self::plan) for callers that already hold nalgebra isometries (their rotations
+    /// unit quaternions). Errors as [`plan`](Self::plan).
     pub fn plan_isometry(
         &self,
         hand: &Isometry3<f64>,
@@ -596,7 +661,11 @@ impl Planner {
             .orientation_encoding()
             .ok_or(QueryError::NoOrientationEncoding)?;
         self.check_workspace(ws)?;
+        check_isometry("hand_pose", hand)?;
+        check_isometry("object_pose", object)?;
         let relative = object.inv_mul(hand);
+        // Each position within the bound still leaves an offset of up to twice it.
+        check_isometry("hand-object offset", &relative)?;
         let mut query = [0.0f64; 9];
         let t = relative.translation.vector;
         query[..3].copy_from_slice(&[t.x, t.y, t.z]);
@@ -607,19 +676,28 @@ impl Planner {
         } else {
             relative
         };
-        let Some(geometry) = self.geometry.as_ref() else {
-            return Ok(Grasp {
-                hand_pose: pose_to_array(&(object * planned)),
-                plan,
-                check: None,
-            });
+        let (placed, check) = match self.geometry.as_ref() {
+            None => (planned, None),
+            Some(geometry) => {
+                let (placed, outcome) = self.check_and_fall_back(geometry, encoding, planned, &plan, ws)?;
+                (placed, Some(outcome))
+            }
         };
-        let (placed, outcome) = self.check_and_fall_back(geometry, encoding, planned, &plan, ws)?;
-        Ok(Grasp {
+        let grasp = Grasp {
             hand_pose: pose_to_array(&(object * placed)),
             plan,
-            check: Some(outcome),
-        })
+            check,
+        };
+        check_result(&grasp.plan, ws)?;
+        if !grasp.hand_pose.iter().all(|x| x.is_finite()) {
+            return Err(QueryError::NonFiniteResult { field: "hand_pose" });
+        }
+        if let Some(c) = &grasp.check {
+            if !(c.clearance.is_finite() && c.backoff.is_finite()) {
+                return Err(QueryError::NonFiniteResult { field: "clearance" });
+            }
+        }
+        Ok(grasp)
     }
 
     /// The palm pose (object frame) of the query in `ws.q_star`.
@@ -630,7 +708,7 @@ impl Planner {
         ws: &Workspace,
     ) -> Result<Isometry3<f64>, QueryError> {
         let qs = &ws.q_star;
-        let rotation = encoding.decode(&qs[3..])?;
+        let rotation = encoding.decode_lenient(&qs[3..])?;
         Ok(Isometry3::from_parts(
             Translation3::from(Vector3::new(qs[0], qs[1], qs[2])),
             rotation,
@@ -737,7 +815,8 @@ impl Planner {
     /// [`CheckOutcome::clearance`]); link poses and fingertip distances are in `ws`.
     ///
     /// Errors: [`QueryError::NoGeometry`] when the planner does not check, [`QueryError`] for a
-    /// malformed pose or outputs of the wrong length or not finite.
+    /// malformed pose or outputs of the wrong length, not finite or beyond [`MAX_POSITION`] in
+    /// magnitude; [`QueryError::NonFiniteResult`] instead of a non-finite clearance.
     pub fn check_placement(
         &self,
         palm_pose: &[f64],
@@ -757,6 +836,13 @@ impl Planner {
         if !outputs.iter().all(|x| x.is_finite()) {
             return Err(QueryError::NonFinite { field: "outputs" });
         }
+        if let Some(&value) = outputs.iter().find(|x| x.abs() > MAX_POSITION) {
+            return Err(QueryError::OutOfRange {
+                field: "outputs",
+                value,
+                bound: MAX_POSITION,
+            });
+        }
         let cws = ws.check.as_mut().ok_or(QueryError::NoGeometry)?;
         let clearance = geometry.clearance(
             &to_parry(&palm),
@@ -766,6 +852,9 @@ impl Planner {
             cws,
         );
         geometry.fingertip_distances_at_links(cws);
+        if !clearance.is_finite() {
+            return Err(QueryError::NonFiniteResult { field: "clearance" });
+        }
         Ok(clearance)
     }
 
@@ -773,12 +862,16 @@ impl Planner {
     /// orientation, physical units, not normalized). The projected query is in `ws.query_star()`,
     /// the joints in `ws.joints()` and `ws.joints_cov()`.
     ///
-    /// Errors: [`QueryError::Length`], [`QueryError::NonFinite`], [`QueryError::WorkspaceMismatch`].
+    /// Errors: [`QueryError::Length`], [`QueryError::NonFinite`], [`QueryError::OutOfRange`] for
+    /// a value beyond [`MAX_QUERY`] in magnitude, [`QueryError::WorkspaceMismatch`];
+    /// [`QueryError::NonFiniteResult`] instead of a plan with a non-finite number in it.
     #[inline]
     pub fn plan_query(&self, query: &[f64], ws: &mut Workspace) -> Result<QueryPlan, QueryError> {
         self.check_workspace(ws)?;
         self.check_query(query)?;
-        Ok(self.plan_checked(query, ws))
+        let plan = self.plan_checked(query, ws);
+        check_result(&plan, ws)?;
+        Ok(plan)
     }
 
     /// The Mahalanobis distances (normalized space) of a query in physical units to every
@@ -834,6 +927,13 @@ impl Planner {
         }
         if !query.iter().all(|x| x.is_finite()) {
             return Err(QueryError::NonFinite { field: "query" });
+        }
+        if let Some(&value) = query.iter().find(|x| x.abs() > MAX_QUERY) {
+            return Err(QueryError::OutOfRange {
+                field: "query",
+                value,
+                bound: MAX_QUERY,
+            });
         }
         Ok(())
     }
@@ -1419,9 +1519,13 @@ mod tests {
             plain.plan(&ident, &ident, &mut ws_plain),
             Err(QueryError::NoOrientationEncoding)
         ));
-        // Huge but finite queries do not panic either.
+        // Huge but finite queries are refused; at the bound they plan.
+        assert!(matches!(
+            p.plan_query(&[1e300, -1e300, 1e300, 0.0, 0.0, 0.0], &mut ws),
+            Err(QueryError::OutOfRange { field: "query", .. })
+        ));
         let plan = p
-            .plan_query(&[1e300, -1e300, 1e300, 0.0, 0.0, 0.0], &mut ws)
+            .plan_query(&[MAX_QUERY, -MAX_QUERY, MAX_QUERY, 0.0, 0.0, 0.0], &mut ws)
             .unwrap();
         assert!(plan.projected);
         assert!(ws.joints().iter().all(|v| v.is_finite()));

@@ -27,6 +27,24 @@ create_exception!(
      pose query to a plain-vector model."
 );
 
+create_exception!(
+    _core,
+    ConfigError,
+    GraspGmmError,
+    "A planner setting is out of range (sigma, max_attempts, backoff_steps, the distances); the \
+     message states the valid range. The model is fine."
+);
+
+/// Maps a planner construction error: settings to ConfigError, the model's faults as
+/// [`model_error`].
+pub fn planner_error(e: gmm_core::PlannerError) -> PyErr {
+    match e {
+        gmm_core::PlannerError::Config(e) => ConfigError::new_err(e.to_string()),
+        gmm_core::PlannerError::Model(e) => model_error(e),
+        other => ModelError::new_err(other.to_string()),
+    }
+}
+
 /// Maps a model error; unreadable files become OSError (FileNotFoundError when missing).
 pub fn model_error(e: gmm_core::ModelError) -> PyErr {
     match &e {

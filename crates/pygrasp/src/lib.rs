@@ -17,6 +17,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GraspGmmError", py.get_type::<errors::GraspGmmError>())?;
     m.add("ModelError", py.get_type::<errors::ModelError>())?;
     m.add("QueryError", py.get_type::<errors::QueryError>())?;
+    m.add("ConfigError", py.get_type::<errors::ConfigError>())?;
     m.add("SCHEMA_VERSION", gmm_core::SCHEMA_VERSION)?;
     m.add(
         "ENCODINGS",

@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use rayon::prelude::*;
 
 use crate::convert::{shape_str, to_f64};
-use crate::errors::{bad_argument, model_error, query_error};
+use crate::errors::{bad_argument, model_error, planner_error, query_error};
 use crate::model::PyGmmModel;
 
 /// Queries per parallel work item in `plan_batch`: large enough to amortize a workspace, small
@@ -325,7 +325,7 @@ impl PyPlanner {
     }
 
     fn build(py: Python<'_>, model: gmm_core::GmmModel, config: PlannerConfig) -> PyResult<Self> {
-        let planner = Planner::with_config(model.clone(), config).map_err(model_error)?;
+        let planner = Planner::with_config(model.clone(), config).map_err(planner_error)?;
         let ws = Workspace::new(&planner);
         Ok(Self {
             planner: Arc::new(planner),
