@@ -61,5 +61,12 @@ bench: setup
 	cargo bench -p gmm-core --bench planner
 	$(PYTHON) benches/bench_python.py
 
+# The loader and planner fuzz harness (crates/gmm-core/examples/fuzz.rs): FUZZ_INPUTS seeded
+# inputs; prints inputs, accepted, rejected by error kind, panics and NaN answers.
+FUZZ_INPUTS ?= 1000000
+FUZZ_SEED ?= 1
+fuzz:
+	nice -n 10 cargo run --release -q -p gmm-core --example fuzz -- --inputs $(FUZZ_INPUTS) --seed $(FUZZ_SEED)
+
 clean:
 	rm -rf target dist $(STAMP) python/graspgmm/_core*.so

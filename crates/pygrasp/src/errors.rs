@@ -47,6 +47,16 @@ create_exception!(
      backoff_margin); the message names the setting and states its whole valid range."
 );
 
+/// Maps a planner construction error: settings to ConfigError, the model's faults as
+/// [`model_error`].
+pub fn planner_error(e: gmm_core::PlannerError) -> PyErr {
+    match e {
+        gmm_core::PlannerError::Config(e) => ConfigError::new_err(e.to_string()),
+        gmm_core::PlannerError::Model(e) => model_error(e),
+        other => ModelError::new_err(other.to_string()),
+    }
+}
+
 /// Maps a model error; unreadable files become OSError (FileNotFoundError when missing).
 pub fn model_error(e: gmm_core::ModelError) -> PyErr {
     match &e {
@@ -55,28 +65,6 @@ pub fn model_error(e: gmm_core::ModelError) -> PyErr {
         }
         gmm_core::ModelError::Io { .. } => PyOSError::new_err(e.to_string()),
         _ => ModelError::new_err(e.to_string()),
-    }
-}
-
-/// Settings of `PlannerConfig` that the core reports as `ModelError::Dims` with the setting's
-/// name as the field: those are the caller's settings, not the model.
-const CONFIG_FIELDS: [&str; 6] = [
-    "sigma",
-    "max_attempts",
-    "max_penetration",
-    "clearance_horizon",
-    "backoff_steps",
-    "backoff_margin",
-];
-
-/// Maps an error of `Planner::with_config`: a refused setting becomes ConfigError, the rest as
-/// [`model_error`].
-pub fn planner_error(e: gmm_core::ModelError) -> PyErr {
-    match &e {
-        gmm_core::ModelError::Dims { field, .. } if CONFIG_FIELDS.contains(&field.as_str()) => {
-            ConfigError::new_err(e.to_string())
-        }
-        _ => model_error(e),
     }
 }
 
