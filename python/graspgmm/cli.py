@@ -31,6 +31,25 @@ __all__ = ["SUBCOMMANDS", "main", "register"]
 SUBCOMMANDS: dict[str, tuple[str, Callable, Callable]] = {}
 
 
+#: The extras each subcommand needs whatever its options (``generate --hand icub`` also needs
+#: ``icub``). ``fit`` needs ``sim`` for the geometry export (trimesh) and the success rule's
+#: simulator.
+_NEEDS = {
+    "generate": ("sim",),
+    "fit": ("fit", "sim"),
+    "evaluate": ("sim", "fit"),
+    "table": ("sim", "fit"),
+    "demo": ("sim", "fit"),
+    "bench": ("bench",),
+}
+
+
+def _require_for(command: str) -> None:
+    """Raise :class:`MissingExtraError` unless the extras of ``command`` are installed."""
+    for extra in _NEEDS.get(command, ()):
+        require(extra)
+
+
 def register(name: str, help: str, add_arguments: Callable, handler: Callable) -> None:
     """Add a subcommand: ``add_arguments(parser)`` fills its parser, ``handler(args) -> int``."""
     SUBCOMMANDS[name] = (help, add_arguments, handler)
@@ -135,7 +154,7 @@ def _generate_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    require("sim")
+    _require_for("generate")
     if args.hand == "icub":
         # cyipopt is only looked up: a cyipopt that is there but cannot load the system Ipopt
         # gets generate_icub's installation instructions.
@@ -346,9 +365,7 @@ def _check_fit_outputs(args: argparse.Namespace) -> None:
 
 
 def _fit(args: argparse.Namespace) -> int:
-    # The geometry export (trimesh, scipy) and the success rule's simulator need the sim extra.
-    require("fit")
-    require("sim")
+    _require_for("fit")
     _check_fit_outputs(args)
     from graspgmm.fitting import DEFAULT_K_RANGE, DEFAULT_K_STEP, run_cli
 
@@ -474,8 +491,7 @@ def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    require("sim")
-    require("fit")
+    _require_for("evaluate")
     from graspgmm.evaluation import run_cli
 
     return run_cli(args)
@@ -496,8 +512,7 @@ def _demo_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    require("sim")
-    require("fit")
+    _require_for("demo")
     from graspgmm.demo import run_cli
 
     return run_cli(args)
@@ -518,8 +533,7 @@ def _table_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _table(args: argparse.Namespace) -> int:
-    require("sim")
-    require("fit")
+    _require_for("table")
     from graspgmm.table import run_cli
 
     return run_cli(args)
@@ -541,7 +555,7 @@ def _bench_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    require("bench")
+    _require_for("bench")
     from graspgmm.bench import run
 
     run(batch_size=args.batch, seed=args.seed)
@@ -574,23 +588,11 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-#: The extras each subcommand needs at the least (the handlers check the rest, e.g. icub).
-_NEEDS = {
-    "generate": ("sim",),
-    "fit": ("fit", "sim"),
-    "evaluate": ("sim", "fit"),
-    "table": ("sim", "fit"),
-    "demo": ("sim", "fit"),
-    "bench": ("bench",),
-}
-
-
 def _unavailable(name: str, exc: ImportError) -> Callable:
     """The handler of a subcommand whose options could not be built without an extra."""
 
     def handler(args: argparse.Namespace) -> int:
-        for extra in _NEEDS.get(name, ()):
-            require(extra)
+        _require_for(name)
         raise exc  # not a module of an extra: a broken install, shown as it is
 
     return handler
