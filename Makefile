@@ -28,10 +28,11 @@ lock:
 		--python-version 3.11 --python-platform x86_64-unknown-linux-gnu -o $(LOCK)
 
 # The main job: generate Barrett grasps on the bundled ashtray, fit, plan and render
-# (demo-out/report.md), then a 1 kHz planning loop from Rust (crates/gmm-core/examples).
+# (demo-out/report.md), then the core's 1 kHz planning loop on that model, from the extension
+# the setup built (gmm_core::control_loop; the Rust example is the same loop).
 demo: setup
 	$(PYTHON) -m graspgmm demo --out demo-out
-	cargo run --release -q -p gmm-core --example control_loop -- --seconds 3
+	$(PYTHON) -m graspgmm loop demo-out/model.json --seconds 3
 
 lint: setup
 	cargo fmt --all -- --check
