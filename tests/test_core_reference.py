@@ -117,10 +117,24 @@ def test_encodings_round_trip_and_match_scipy(q) -> None:
 @settings(max_examples=100, deadline=None)
 @given(v=st.lists(st.floats(-10, 10, allow_nan=False), min_size=6, max_size=6))
 def test_any_vector_decodes_to_a_rotation(v) -> None:
+    # Every vector is a rotation but rot6 columns that are zero or parallel: those name none.
+    a, b = np.array(v[:3]), np.array(v[3:6])
+    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    rejection = np.linalg.norm(b / nb - a / na * np.dot(a / na, b / nb)) if na * nb > 0 else 0.0
     for enc in graspgmm.ENCODINGS:
+        if enc == "rot6" and rejection <= 1e-6:
+            continue  # at the threshold either answer is right; clear cases are tested below
         q = graspgmm.decode_orientation(v[: graspgmm.encoding_dim(enc)], enc)
         assert np.linalg.norm(q) == pytest.approx(1.0, abs=1e-12)
         assert q[3] >= 0.0
+
+
+@pytest.mark.parametrize(
+    "v", [[0.0] * 6, [1.0, 2.0, 3.0, 0.0, 0.0, 0.0], [1.0, 2.0, 3.0, -2.0, -4.0, -6.0]]
+)
+def test_degenerate_rot6_names_no_rotation(v) -> None:
+    with pytest.raises(graspgmm.QueryError, match="rotation"):
+        graspgmm.decode_orientation(np.array(v), "rot6")
 
 
 def _pose(p: np.ndarray, q: np.ndarray) -> np.ndarray:
