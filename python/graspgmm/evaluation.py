@@ -1088,11 +1088,13 @@ def _make_planner(
     model, sigma, check_geometry, max_attempts, max_penetration, backoff_steps
 ) -> graspgmm.Planner:
     """The planner of an evaluation (validates the fallback options)."""
-    for name, v, hi in (("max_attempts", max_attempts, 16), ("backoff_steps", backoff_steps, 8)):
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or not 0 <= v <= hi:
-            raise EvaluationError(f"{name} must be an integer in 0..{hi}, got {v!r}")
-    if max_attempts < 1:
-        raise EvaluationError("max_attempts must be at least 1")
+    ranges = (
+        ("max_attempts", max_attempts, 1, graspgmm.MAX_ATTEMPTS),
+        ("backoff_steps", backoff_steps, 0, graspgmm.MAX_BACKOFF_STEPS),
+    )
+    for name, v, lo, hi in ranges:
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
+            raise EvaluationError(f"{name} must be an integer from {lo} to {hi}, got {v!r}")
     # The planner's check is twice as strict as the judge: the exported hulls may lie up to about
     # 0.5 mm inside the true shapes (docs/geometry-format.md); on the iCub cylinder this raised
     # PyBullet's collision-free rate of checked plans from 82% to 99% (docs/results.md).
