@@ -20,7 +20,14 @@ from scipy.spatial.transform import Rotation
 
 import graspgmm
 from graspgmm import cli, outputs
-from graspgmm.dataset import FORMAT_VERSION, HAND_COLUMNS, DatasetError, GraspDataset, GraspRecord
+from graspgmm.dataset import (
+    ARRAYS,
+    FORMAT_VERSION,
+    HAND_COLUMNS,
+    DatasetError,
+    GraspDataset,
+    GraspRecord,
+)
 from graspgmm.extras import EXTRAS, MissingExtraError, require
 
 REPO = Path(__file__).resolve().parents[1]
@@ -403,21 +410,9 @@ def test_hand_columns_are_the_hands():
 def test_a_dataset_must_have_the_columns_of_the_hand_it_names(tmp_path):
     ds = _barrett_grasps(5)
     with pytest.raises(DatasetError, match="'icub' hand"):
-        GraspDataset(**{k: getattr(ds, k) for k in _ARRAY_NAMES}, metadata=_meta(ds, "icub"))
+        GraspDataset(**{k: getattr(ds, k) for k in ARRAYS}, metadata=_meta(ds, "icub"))
     # An unknown hand has nothing to check against.
-    GraspDataset(**{k: getattr(ds, k) for k in _ARRAY_NAMES}, metadata=_meta(ds, "other"))
-
-
-_ARRAY_NAMES = (
-    "hand_pose",
-    "joints",
-    "joint_angles",
-    "contact_offsets",
-    "contact_points",
-    "contact_normals",
-    "epsilon",
-    "quality_q",
-)
+    GraspDataset(**{k: getattr(ds, k) for k in ARRAYS}, metadata=_meta(ds, "other"))
 
 
 def _meta(ds: GraspDataset, hand: str) -> dict:

@@ -17,9 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+from graspgmm.hands.icub import OUTPUT_JOINTS as ICUB_OUTPUT_JOINTS
 from graspgmm.outputs import write_bytes, write_text
 
 __all__ = [
+    "ARRAYS",
     "FORMAT_VERSION",
     "HAND_COLUMNS",
     "TIMING_EXTRAS",
@@ -31,7 +33,8 @@ __all__ = [
 
 FORMAT_VERSION = 1
 _REQUIRED_META = ("format_version", "hand", "object", "scale", "seed", "output_joints")
-_ARRAYS = (
+#: The arrays of a dataset, in the order of docs/dataset-format.md.
+ARRAYS = (
     "hand_pose",
     "joints",
     "joint_angles",
@@ -43,23 +46,11 @@ _ARRAYS = (
 )
 _EXTRA_PREFIX = "extra_"
 #: Built-in hand -> (output joints, number of joints): the columns of ``joints`` and
-#: ``joint_angles`` a dataset of that hand has. Written out rather than read from
+#: ``joint_angles`` a dataset of that hand has. Constants rather than
 #: :func:`graspgmm.hands.get_hand`, which takes seconds for the iCub (a test checks they agree).
 HAND_COLUMNS: dict[str, tuple[tuple[str, ...], int]] = {
     "barrett": (("bh_f1_spread",), 8),
-    "icub": (
-        (
-            "l_hand_thumb_rotation_joint",
-            "l_hand_thumb_proximal_joint",
-            "l_hand_thumb_distal_joint",
-            "l_hand_index_proximal_joint",
-            "l_hand_index_distal_joint",
-            "l_hand_medium_proximal_joint",
-            "l_hand_medium_distal_joint",
-            "l_hand_index_adduction_joint",
-        ),
-        11,
-    ),
+    "icub": (ICUB_OUTPUT_JOINTS, 11),
 }
 #: Extras that measure the machine rather than the grasp (wall-clock and CPU seconds). They
 #: are kept in memory like any extra but saved beside the archive, in :func:`timings_path`,
@@ -159,7 +150,7 @@ class GraspDataset:
     extras: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in _ARRAYS:
+        for name in ARRAYS:
             arr = np.asarray(getattr(self, name))
             if name == "contact_offsets":
                 if arr.dtype.kind not in "iu":
@@ -349,7 +340,7 @@ class GraspDataset:
         a fixed timestamp, so that equal datasets give equal files.
         """
         path = Path(path)
-        arrays = {name: getattr(self, name) for name in _ARRAYS}
+        arrays = {name: getattr(self, name) for name in ARRAYS}
         timing = {k: v for k, v in sorted(self.extras.items()) if k in TIMING_EXTRAS}
         arrays |= {
             _EXTRA_PREFIX + k: v for k, v in sorted(self.extras.items()) if k not in TIMING_EXTRAS
@@ -399,7 +390,7 @@ class GraspDataset:
                 data = {k: z[k] for k in z.files}
         except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
             raise DatasetError(f"{path} is not a readable dataset archive: {exc}") from None
-        missing = [k for k in (*_ARRAYS, "metadata") if k not in data]
+        missing = [k for k in (*ARRAYS, "metadata") if k not in data]
         if missing:
             raise DatasetError(f"{path} lacks arrays {missing}")
         raw = np.asarray(data["metadata"])
@@ -418,7 +409,7 @@ class GraspDataset:
             k[len(_EXTRA_PREFIX) :]: v for k, v in data.items() if k.startswith(_EXTRA_PREFIX)
         }
         extras |= _load_timings(path, len(data["hand_pose"]))
-        return cls(**{k: data[k] for k in _ARRAYS}, metadata=meta, extras=extras)
+        return cls(**{k: data[k] for k in ARRAYS}, metadata=meta, extras=extras)
 
 
 def _load_timings(path: Path, n: int) -> dict[str, np.ndarray]:
