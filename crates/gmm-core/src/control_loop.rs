@@ -78,7 +78,9 @@ pub fn run_control_loop(
 ) -> Result<LoopReport, QueryError> {
     let valid = |x: f64| x.is_finite() && x > 0.0;
     let ticks_f = seconds * rate_hz;
-    if !(valid(rate_hz) && valid(seconds)) || !(ticks_f <= MAX_TICKS as f64) {
+    // ticks_f is infinite when the product overflows, and then fails the bound too.
+    let settings_ok = valid(rate_hz) && valid(seconds) && ticks_f <= MAX_TICKS as f64;
+    if !settings_ok {
         return Err(QueryError::LoopSettings {
             rate_hz,
             seconds,
