@@ -54,7 +54,7 @@ PY
 "$venv/bin/graspgmm" --version
 # A command that needs the simulator says which extra to install, in one line, with status 2.
 set +e
-msg=$("$venv/bin/graspgmm" generate --hand barrett --object ashtray --out "$venv/x.npz" 2>&1)
+msg=$("$venv/bin/graspgmm" generate --hand barrett --object ashtray --candidates 10 --out "$venv/x.npz" 2>&1)
 status=$?
 set -e
 if [ "$status" -ne 2 ] || [ "$(printf '%s\n' "$msg" | wc -l)" -ne 1 ] || ! grep -q "graspgmm\[sim\]" <<<"$msg"; then
