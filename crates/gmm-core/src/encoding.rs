@@ -149,19 +149,7 @@ impl OrientationEncoding {
     /// query lies between the caller's query and a component mean, and always gets a pose).
     #[inline]
     pub(crate) fn decode_lenient(self, v: &[f64]) -> Result<UnitQuaternion<f64>, QueryError> {
-        let n = self.dim();
-        if v.len() < n {
-            return Err(QueryError::Length {
-                field: "encoded orientation",
-                expected: n,
-                found: v.len(),
-            });
-        }
-        if !v[..n].iter().all(|x| x.is_finite()) {
-            return Err(QueryError::NonFinite {
-                field: "encoded orientation",
-            });
-        }
+        self.check_encoded(v)?;
         Ok(match self {
             Self::Euler => UnitQuaternion::from_euler_angles(v[0], v[1], v[2]),
             Self::AxisAngle => {
