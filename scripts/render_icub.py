@@ -19,7 +19,7 @@ import numpy as np
 
 from graspgmm.dataset import GraspDataset
 from graspgmm.generation.optimization import ICubOptimizationTask
-from graspgmm.render import render_view
+from graspgmm.sim.render import render_view
 
 
 def render_contacts_view(scene, pose, joints, points, size):

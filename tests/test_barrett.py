@@ -8,7 +8,7 @@ import trimesh
 from graspgmm.hands import HandError, barrett_hand, get_hand
 from graspgmm.hands.barrett import DISTAL_RATIO
 from graspgmm.objects import object_from_mesh
-from graspgmm.simulation import Scene
+from graspgmm.sim.scene import Scene
 
 DOWN = np.array([1.0, 0, 0, 0])  # quaternion turning palm z to world -z
 

@@ -15,23 +15,16 @@ from scipy.spatial.transform import Rotation
 import graspgmm
 from graspgmm.cli import main
 from graspgmm.dataset import GraspDataset
-from graspgmm.evaluation import (
-    DEFAULT_LIFT_CONTACT_DAMPING,
-    DEFAULT_LIFT_CONTACT_STIFFNESS,
-    EvaluationError,
-    Executor,
-    ExecutorSpec,
-    LiftTest,
-    NearestGraspBaseline,
-    SurfaceDistance,
-    evaluate,
-    hand_motion,
-    perturb_hand_poses,
-    rate_interval,
-    sample_queries,
-    success_scores,
-)
-from graspgmm.fitting import _file_sha256, fit_dataset
+from graspgmm.sim.lift import DEFAULT_LIFT_CONTACT_DAMPING, DEFAULT_LIFT_CONTACT_STIFFNESS, LiftTest
+from graspgmm.errors import EvaluationError
+from graspgmm.sim.judge import Executor
+from graspgmm.scenario import ExecutorSpec
+from graspgmm.evaluation.baseline import NearestGraspBaseline
+from graspgmm.evaluation.queries import SurfaceDistance, hand_motion, perturb_hand_poses, sample_queries
+from graspgmm.evaluation.evaluate import evaluate
+from graspgmm.evaluation.stats import rate_interval
+from graspgmm.selection import success_scores
+from graspgmm.fitting.export import _file_sha256, fit_dataset
 from graspgmm.generation import run
 from graspgmm.generation.lattice import LatticeTask
 from graspgmm.objects import load_object
@@ -334,7 +327,7 @@ def test_lift_holds_training_grasps_and_leaves_the_scene_intact(trained, executo
     # Negative control: the same held grasp with an object of 10 kg (98 N, beyond what
     # fingers bounded at 1 N m can grip with mu = 1) falls out.
     i = held.index(1.0)
-    heavy = LiftTest(executor, mass=10.0)
+    heavy = LiftTest(executor.scene, executor.spec, mass=10.0)
     _, q = executor.execute(ds.hand_pose[i], ds.joints[i])
     assert not heavy.run(q)
     assert executor.lift.run(q)  # and the 0.3 kg object in the same scene is still held
@@ -371,7 +364,7 @@ def test_a_lift_verdict_does_not_depend_on_the_tests_before(trained, executor):
 
 
 def test_success_scores_feed_choose_k(trained):
-    from graspgmm.fitting import choose_k
+    from graspgmm.fitting.em import choose_k
 
     _, data_path, ds, _ = trained
     fit = fit_dataset(ds, components="cv", k_range=(2, 4), k_step=2, seed=0)
@@ -400,8 +393,8 @@ def test_icub_superquadric_object_is_rebuilt_from_the_metadata():
 
 
 def test_lift_body_hull_keeps_every_vertex_within_its_tolerance():
-    from graspgmm.evaluation import LIFT_HULL_TOLERANCE
-    from graspgmm.simulation import coarse_hull
+    from graspgmm.sim.lift import LIFT_HULL_TOLERANCE
+    from graspgmm.sim.scene import coarse_hull
     from graspgmm.superquadric import cuboid
 
     hull = cuboid().mesh.convex_hull

@@ -8,31 +8,12 @@ import pytest
 
 import graspgmm
 from graspgmm.cli import LANDING_QUERIES, SUCCESS_K_STEP, SUCCESS_QUERIES, build_parser, main
-from graspgmm.evaluation import (
-    DEFAULT_LANDING_QUERIES,
-    EXEC_FIELDS,
-    LANDING_SEED,
-    LIFT_SEED,
-    SIGMA_GRID,
-    SIGMA_K_CANDIDATES,
-    SUCCESS_SEED,
-    EvaluationError,
-    Executor,
-    ExecutorSpec,
-    choose_sigma,
-    component_mean_grasps,
-    evaluate,
-    lift_min_hold_for,
-    lift_rounds_for,
-    planned_success,
-    prune_by_landing,
-    prune_by_lift,
-    rechoose_sigma,
-    subset_model,
-    success_scores,
-    validate_components,
-)
-from graspgmm.fitting import _file_sha256, fit_dataset
+from graspgmm.selection import DEFAULT_LANDING_QUERIES, LANDING_SEED, LIFT_SEED, SIGMA_GRID, SIGMA_K_CANDIDATES, SUCCESS_SEED, choose_sigma, component_mean_grasps, lift_min_hold_for, lift_rounds_for, prune_by_landing, prune_by_lift, rechoose_sigma, subset_model, success_scores, validate_components
+from graspgmm.sim.judge import EXEC_FIELDS, Executor
+from graspgmm.errors import EvaluationError
+from graspgmm.scenario import ExecutorSpec
+from graspgmm.evaluation.evaluate import evaluate, planned_success
+from graspgmm.fitting.export import _file_sha256, fit_dataset
 from graspgmm.generation import run
 from graspgmm.generation.lattice import LatticeTask
 
@@ -362,15 +343,16 @@ def test_components_whose_planned_grasps_drop_the_object_are_pruned(trained) -> 
 
 def test_the_lift_bar_and_rounds_are_the_hands_unless_given(trained, monkeypatch) -> None:
     # The pruning itself is tested above; this checks which bar and rounds reach it.
-    import graspgmm.evaluation as ev
+    import graspgmm.selection as selection
+    from graspgmm.selection import DEFAULT_LIFT_MIN_HOLD, DEFAULT_LIFT_ROUNDS
 
     model_path, data, _ = trained
     model = graspgmm.GmmModel.load(model_path)
     assert model.metadata["hand"] == "barrett"
-    assert lift_min_hold_for("barrett") == ev.DEFAULT_LIFT_MIN_HOLD == 0.5
+    assert lift_min_hold_for("barrett") == DEFAULT_LIFT_MIN_HOLD == 0.5
     assert lift_min_hold_for("icub") == 0.75 and lift_min_hold_for("shadow") == 0.5
     bars = []
-    monkeypatch.setattr(ev, "prune_by_landing", lambda m, d, **kw: bars.append(kw) or (m, {}))
+    monkeypatch.setattr(selection, "prune_by_landing", lambda m, d, **kw: bars.append(kw) or (m, {}))
     prune_by_lift(model, data, 4)
     prune_by_lift(model, data, 4, min_success=None)
     prune_by_lift(model, data, 4, min_success=0.9)
@@ -380,7 +362,7 @@ def test_the_lift_bar_and_rounds_are_the_hands_unless_given(trained, monkeypatch
     prune_by_lift(icub, data, 4, rounds=1)
     assert [kw["min_success"] for kw in bars] == [0.5, 0.5, 0.9, 0.75, 0.75, 0.75]
     assert [kw["rounds"] for kw in bars] == [1, 1, 1, 2, 2, 1]
-    assert lift_rounds_for("barrett") == ev.DEFAULT_LIFT_ROUNDS == 1
+    assert lift_rounds_for("barrett") == DEFAULT_LIFT_ROUNDS == 1
     assert lift_rounds_for("icub") == 2 and lift_rounds_for("shadow") == 1
     assert all(kw["judge"] == "lift" for kw in bars)
     for bad in ("1.5", "-0.1", "half"):

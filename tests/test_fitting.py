@@ -11,10 +11,12 @@ from scipy.spatial.transform import Rotation
 from scipy.stats import multivariate_normal
 
 import graspgmm
-from graspgmm import fitting
+from graspgmm.fitting.em import SweepResult, choose_k, max_components, sweep
+from graspgmm.fitting.export import FitResult, fit_dataset
+from graspgmm.fitting.features import Normalization, feature_matrix, near_cut_fraction
 from graspgmm.cli import main
 from graspgmm.dataset import FORMAT_VERSION, GraspDataset, GraspRecord
-from graspgmm.fitting import FittingError
+from graspgmm.errors import FittingError
 
 IDENTITY = np.array([0.0, 0, 0, 0, 0, 0, 1])
 
@@ -69,8 +71,8 @@ def grasps() -> GraspDataset:
 
 
 @pytest.fixture(scope="module")
-def fitted(grasps) -> fitting.FitResult:
-    return fitting.fit_dataset(grasps, components="auto", k_range=(4, 24), k_step=10, seed=1)
+def fitted(grasps) -> FitResult:
+    return fit_dataset(grasps, components="auto", k_range=(4, 24), k_step=10, seed=1)
 
 
 # ---------------------------------------------------------------- features and continuity
@@ -85,8 +87,8 @@ def test_quaternion_sign_never_reaches_the_features(encoding):
     flipped = pose.copy()
     flipped[:, 3:] *= -1
     j = rng.normal(size=(500, 1))
-    a = fitting.feature_matrix(pose, j, encoding)
-    assert np.array_equal(a, fitting.feature_matrix(flipped, j, encoding))
+    a = feature_matrix(pose, j, encoding)
+    assert np.array_equal(a, feature_matrix(flipped, j, encoding))
     assert a.shape == (500, 3 + graspgmm.encoding_dim(encoding) + 1)
 
 
@@ -97,20 +99,20 @@ def test_rot6_is_continuous_where_the_paper_encodings_jump():
     pose = np.hstack([np.zeros((len(ang), 3)), quat])
     steps = {}
     for enc in graspgmm.ENCODINGS:
-        f = fitting.feature_matrix(pose, np.zeros((len(ang), 1)), enc)
+        f = feature_matrix(pose, np.zeros((len(ang), 1)), enc)
         steps[enc] = np.abs(np.diff(f, axis=0)).max()
     assert steps["rot6"] < 0.01  # 0.5 degree steps move the columns by < 0.01
     assert steps["euler"] > 6.0  # yaw wraps by 2 pi
     assert steps["axis_angle"] > 1.5  # the axis flips sign at pi
-    assert fitting.near_cut_fraction(quat, "rot6") == 0.0
-    assert fitting.near_cut_fraction(quat, "euler") > 0.05
+    assert near_cut_fraction(quat, "rot6") == 0.0
+    assert near_cut_fraction(quat, "euler") > 0.05
 
 
 def test_normalization_is_zero_mean_unit_variance_and_guards_constant_dims():
     rng = np.random.default_rng(3)
     x = rng.normal([1.0, -2.0, 5.0], [0.01, 3.0, 1.0], size=(200, 3))
     x[:, 2] = 5.0  # a joint that never moves
-    norm = fitting.Normalization.fit(x)
+    norm = Normalization.fit(x)
     z = norm.apply(x)
     np.testing.assert_allclose(z.mean(axis=0), 0.0, atol=1e-12)
     np.testing.assert_allclose(z[:, :2].std(axis=0), 1.0, rtol=1e-12)
@@ -163,18 +165,18 @@ def test_planner_keeps_a_training_grasp_and_its_joints(fitted, grasps):
 
 def test_same_seed_same_model_file_other_seed_other_model(grasps):
     kw = dict(components=6, seed=4)
-    a = fitting.fit_dataset(grasps, **kw).model.to_json()
-    b = fitting.fit_dataset(grasps, **kw).model.to_json()
+    a = fit_dataset(grasps, **kw).model.to_json()
+    b = fit_dataset(grasps, **kw).model.to_json()
     assert a == b
-    c = fitting.fit_dataset(grasps, components=6, seed=5).model.to_json()
+    c = fit_dataset(grasps, components=6, seed=5).model.to_json()
     assert json.loads(c)["means"] != json.loads(a)["means"]
 
 
 @pytest.mark.slow
 def test_sweep_does_not_depend_on_workers(grasps):
     kw = dict(components="auto", k_range=(3, 9), k_step=3, seed=2)
-    one = fitting.fit_dataset(grasps, workers=1, **kw)
-    two = fitting.fit_dataset(grasps, workers=2, **kw)
+    one = fit_dataset(grasps, workers=1, **kw)
+    two = fit_dataset(grasps, workers=2, **kw)
     assert one.model.to_json() == two.model.to_json()
     assert np.array_equal(one.sweep.cv_ll, two.sweep.cv_ll)
 
@@ -192,13 +194,13 @@ def known_mixture(n: int, seed: int) -> np.ndarray:
 
 
 def test_cv_rules_recover_a_known_number_of_components():
-    z = fitting.Normalization.fit(known_mixture(800, 7)).apply(known_mixture(800, 7))
-    res = fitting.sweep(z, range(1, 11), seed=0, progress=False)
-    assert fitting.choose_k(res, "cv") == 4
+    z = Normalization.fit(known_mixture(800, 7)).apply(known_mixture(800, 7))
+    res = sweep(z, range(1, 11), seed=0, progress=False)
+    assert choose_k(res, "cv") == 4
     # "auto" errs upwards by design (one standard error of slack past the best CV score):
     # splitting a true cluster costs little held-out likelihood, and planning likes more K.
-    assert 4 <= fitting.choose_k(res, "auto") <= 8
-    assert fitting.choose_k(res, "bic") == 4
+    assert 4 <= choose_k(res, "auto") <= 8
+    assert choose_k(res, "bic") == 4
     assert res.cv_mean[res.index(4)] > res.cv_mean[res.index(3)] + 0.5
 
 
@@ -211,11 +213,11 @@ def test_every_k_of_the_sweep_exports_for_choosing_k_by_success(fitted):
     assert [m.n_components for m in models.values()] == ks
     assert models[14].metadata["k_rule"] == "sweep"
     scores = {k: -abs(m.n_components - 14) for k, m in models.items()}  # stand-in success
-    assert fitting.choose_k(fitted.sweep, "scores", scores=scores) == 14
+    assert choose_k(fitted.sweep, "scores", scores=scores) == 14
 
 
 def test_auto_rule_takes_the_largest_k_within_one_standard_error():
-    res = fitting.SweepResult(
+    res = SweepResult(
         ks=np.array([5, 10, 15, 20]),
         bic=np.array([3.0, 1.0, 2.0, 4.0]),
         train_ll=np.zeros(4),
@@ -226,14 +228,14 @@ def test_auto_rule_takes_the_largest_k_within_one_standard_error():
         seconds=0.0,
     )
     # best mean -2.1 at K = 10 with sem 0.1: K = 15 (-2.15) is within, K = 20 is not
-    assert fitting.choose_k(res, "cv") == 10
-    assert fitting.choose_k(res, "auto") == 15
-    assert fitting.choose_k(res, "bic") == 10
-    assert fitting.choose_k(res, "scores", scores={5: 0.2, 20: 0.7, 15: 0.7}) == 15
+    assert choose_k(res, "cv") == 10
+    assert choose_k(res, "auto") == 15
+    assert choose_k(res, "bic") == 10
+    assert choose_k(res, "scores", scores={5: 0.2, 20: 0.7, 15: 0.7}) == 15
     with pytest.raises(FittingError, match="not in the sweep"):
-        fitting.choose_k(res, "scores", scores={7: 1.0})
+        choose_k(res, "scores", scores={7: 1.0})
     with pytest.raises(FittingError, match="unknown rule"):
-        fitting.choose_k(res, "aic")
+        choose_k(res, "aic")
 
 
 # ---------------------------------------------------------------- bad input
@@ -242,10 +244,10 @@ def test_auto_rule_takes_the_largest_k_within_one_standard_error():
 def test_empty_and_tiny_datasets_are_refused(grasps):
     empty = GraspDataset.from_records([], grasps.metadata, 1, 8)
     with pytest.raises(FittingError, match="empty"):
-        fitting.fit_dataset(empty)
+        fit_dataset(empty)
     tiny = synthetic_grasps(40)  # a single 10-D full Gaussian has 65 parameters
     with pytest.raises(FittingError, match=r"too small.*65 parameters"):
-        fitting.fit_dataset(tiny, components=1)
+        fit_dataset(tiny, components=1)
 
 
 def test_rows_with_nan_are_refused():
@@ -254,24 +256,24 @@ def test_rows_with_nan_are_refused():
     pose[3, 0] = np.nan
     j[7, 0] = np.inf
     with pytest.raises(FittingError, match=r"2 rows contain NaN or infinity \(rows 3, 7\)"):
-        fitting.feature_matrix(pose, j)
+        feature_matrix(pose, j)
 
 
 def test_other_hand_unknown_encoding_and_unsupported_k_are_refused(grasps):
     with pytest.raises(FittingError, match="hand 'barrett', not the requested 'icub'"):
-        fitting.fit_dataset(grasps, hand="icub", components=3)
+        fit_dataset(grasps, hand="icub", components=3)
     with pytest.raises(FittingError, match="unknown orientation encoding 'quat'"):
-        fitting.fit_dataset(grasps, encoding="quat", components=3)
-    limit = fitting.max_components(600)
+        fit_dataset(grasps, encoding="quat", components=3)
+    limit = max_components(600)
     assert limit == 160  # 480 training points per fold / 3
     with pytest.raises(FittingError, match="K = 161 is more than 600 grasps support"):
-        fitting.fit_dataset(grasps, components=161)
+        fit_dataset(grasps, components=161)
     with pytest.raises(FittingError, match="starts at 200"):
-        fitting.fit_dataset(grasps, k_range=(200, 300))
+        fit_dataset(grasps, k_range=(200, 300))
     with pytest.raises(FittingError, match="--components must be"):
-        fitting.fit_dataset(grasps, components="many")
+        fit_dataset(grasps, components="many")
     with pytest.raises(FittingError, match=">= 1"):
-        fitting.fit_dataset(grasps, components=0)
+        fit_dataset(grasps, components=0)
 
 
 # ---------------------------------------------------------------- CLI and plots
@@ -305,7 +307,7 @@ def test_cli_fit_end_to_end(tmp_path, grasps, capsys):
 def test_cli_fit_on_the_strongest_grasps_writes_the_training_set(tmp_path, grasps):
     import dataclasses
 
-    from graspgmm.evaluation import find_dataset
+    from graspgmm.evaluation.evaluate import find_dataset
 
     data = tmp_path / "g.npz"
     eps = np.linspace(0.001, 0.2, len(grasps))

@@ -180,7 +180,7 @@ def test_stored_grasps_replay_without_penetration(tmp_path):
     # Replaying a stored grasp in a fresh scene: nothing penetrates, the fingers touch, and
     # the same contacts give the same epsilon.
     from graspgmm import quality
-    from graspgmm.simulation import Scene
+    from graspgmm.sim.scene import Scene
 
     task = LatticeTask("barrett", "ashtray", 1.0, 80)
     ds = run(task, 80, tmp_path / "a.npz", seed=2, workers=1, chunk_size=40, progress=False)

@@ -12,7 +12,7 @@ import graspgmm
 from graspgmm import geometry
 from graspgmm.hands import get_hand
 from graspgmm.objects import load_object
-from graspgmm.simulation import Scene
+from graspgmm.sim.scene import Scene
 
 IDENTITY = np.array([0.0, 0, 0, 0, 0, 0, 1])
 

@@ -123,7 +123,7 @@ def _values_from_rules(hand_dict: dict, outputs: np.ndarray) -> dict[str, float]
 
 
 def test_forward_kinematics_from_the_dict_matches_pybullet(exported, sphere):
-    from graspgmm.simulation import Scene
+    from graspgmm.sim.scene import Scene
 
     hand, geom = exported
     h = geom["hand"]
@@ -524,7 +524,8 @@ def test_dict_is_plain_json_with_the_documented_fields(exported):
 
 
 def test_geometry_for_metadata_builds_what_the_evaluation_builds():
-    from graspgmm.evaluation import Executor, ExecutorSpec
+    from graspgmm.sim.judge import Executor
+    from graspgmm.scenario import ExecutorSpec
 
     meta = {"hand": "barrett", "object": "cylinder", "object_source": "builtin:cylinder"}
     hand, obj = geometry.hand_and_object(meta)
@@ -537,7 +538,8 @@ def test_geometry_for_metadata_builds_what_the_evaluation_builds():
 
 def test_geometry_for_metadata_icub_superquadric():
     pytest.importorskip("icub_models")
-    from graspgmm.evaluation import Executor, ExecutorSpec
+    from graspgmm.sim.judge import Executor
+    from graspgmm.scenario import ExecutorSpec
     from graspgmm.superquadric import cylinder
 
     sq = cylinder()
@@ -624,7 +626,7 @@ def test_fit_embeds_the_geometry_unless_told_not_to(tmp_path):
 def test_fit_from_args_passes_the_geometry_to_every_exported_model(tmp_path, monkeypatch):
     # The wiring alone, whatever the compiled core: a stand-in constructor records what it
     # is given and builds the model without it.
-    from graspgmm import fitting
+    from graspgmm.commands.fit import fit_from_args
     from graspgmm.cli import build_parser
 
     real = graspgmm.GmmModel
@@ -634,18 +636,17 @@ def test_fit_from_args_passes_the_geometry_to_every_exported_model(tmp_path, mon
         seen.append(geometry)
         return real(*args)
 
-    monkeypatch.setattr(fitting, "_core_takes_geometry", lambda: True)
     monkeypatch.setattr(graspgmm, "GmmModel", recording)
     ds = _tiny_barrett_dataset()
     data = tmp_path / "g.npz"
     ds.save(data)
     expected = geometry.geometry_for_metadata(ds.metadata)
     args = build_parser().parse_args(["fit", str(data), "--out", "m.json", "--no-progress"])
-    _, result = fitting.fit_from_args(args, components="3")
+    _, result = fit_from_args(args, components="3")
     assert seen[-1] == expected and result.geometry == expected
     result.model_for(3)
     assert seen[-1] == expected
     seen.clear()
     args.no_geometry = True
-    fitting.fit_from_args(args, components="3")
+    fit_from_args(args, components="3")
     assert seen and all(g is None for g in seen)

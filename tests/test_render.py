@@ -4,8 +4,8 @@ import numpy as np
 
 from graspgmm.hands import barrett_hand
 from graspgmm.objects import load_object
-from graspgmm.render import render_grasp
-from graspgmm.simulation import Scene
+from graspgmm.sim.render import render_grasp
+from graspgmm.sim.scene import Scene
 
 
 def test_render_shows_hand_and_object():

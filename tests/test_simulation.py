@@ -7,7 +7,7 @@ import trimesh
 from graspgmm.hands import barrett_hand
 from graspgmm.objects import load_object, object_from_mesh
 from graspgmm.quality import ferrari_canny_l1
-from graspgmm.simulation import Scene, SimulationError
+from graspgmm.sim.scene import Scene, SimulationError
 
 DOWN = np.array([1.0, 0, 0, 0])
 
@@ -163,7 +163,7 @@ def test_convex_scene_bounds_its_distances_by_a_coarser_hull(hand):
     # the slack of the exact ones.
     import pybullet as pb
 
-    from graspgmm.simulation import CONVEX_BOUND_TOLERANCE
+    from graspgmm.sim.scene import CONVEX_BOUND_TOLERANCE
     from graspgmm.superquadric import cylinder
 
     obj = object_from_mesh(cylinder().mesh, "cylinder", source="superquadric")

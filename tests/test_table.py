@@ -199,7 +199,7 @@ def test_unavailable_rows_are_noted_without_work(tmp_path, monkeypatch):
 def test_the_lift_column_carries_the_interval_of_the_checked_rate(tmp_path):
     # An evaluation written before summaries had lift_rate_ci95: the table recomputes it from
     # the rate and its queries (89 of 100: Wilson 81.4-93.7%).
-    from graspgmm.evaluation import rate_interval
+    from graspgmm.evaluation.stats import rate_interval
 
     (row,) = table.resolve_rows("icub_cylinder")
     res = table.RowResult(

@@ -29,8 +29,6 @@ from graspgmm.extras import MissingExtraError, extra_of, require
 __all__ = ["SUBCOMMANDS", "main", "register"]
 
 SUBCOMMANDS: dict[str, tuple[str, Callable, Callable]] = {}
-
-
 #: The extras each subcommand needs whatever its options (``generate --hand icub`` also needs
 #: ``icub``). ``fit`` needs ``sim`` for the geometry export (trimesh) and the success rule's
 #: simulator.
@@ -263,7 +261,8 @@ Runs are reproducible: the same data, options and --seed give the same model fil
 
 
 def _fit_arguments(p: argparse.ArgumentParser) -> None:
-    from graspgmm.fitting import DEFAULT_K_RANGE, DEFAULT_K_STEP, add_arguments
+    from graspgmm.fitting.em import DEFAULT_K_RANGE, DEFAULT_K_STEP
+    from graspgmm.commands.fit import add_arguments
 
     add_arguments(p)
     p.epilog = _FIT_EPILOG
@@ -367,7 +366,8 @@ def _check_fit_outputs(args: argparse.Namespace) -> None:
 def _fit(args: argparse.Namespace) -> int:
     _require_for("fit")
     _check_fit_outputs(args)
-    from graspgmm.fitting import DEFAULT_K_RANGE, DEFAULT_K_STEP, run_cli
+    from graspgmm.fitting.em import DEFAULT_K_RANGE, DEFAULT_K_STEP
+    from graspgmm.commands.fit import run_cli
 
     success = args.components == "success"
     if args.min_quality_quantile:
@@ -405,8 +405,10 @@ def _fit_by_success(args: argparse.Namespace) -> int:
     geometry check on) on the same held-out queries."""
     import time
 
-    from graspgmm.evaluation import SUCCESS_SEED, fit_model_by_success, stdout_to_stderr
-    from graspgmm.fitting import fit_from_args, plot_slice, plot_sweep
+    from graspgmm.selection import SUCCESS_SEED, fit_model_by_success
+    from graspgmm.console import stdout_to_stderr
+    from graspgmm.commands.fit import fit_from_args
+    from graspgmm.fitting.plots import plot_slice, plot_sweep
     from graspgmm.table import DEFAULT_LIFT_PRUNE_QUERIES
 
     t0 = time.perf_counter()
@@ -485,14 +487,14 @@ register("fit", "fit a Gaussian mixture grasp model to a dataset", _fit_argument
 
 
 def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
-    from graspgmm.evaluation import add_arguments
+    from graspgmm.commands.evaluate import add_arguments
 
     add_arguments(p)
 
 
 def _evaluate(args: argparse.Namespace) -> int:
     _require_for("evaluate")
-    from graspgmm.evaluation import run_cli
+    from graspgmm.commands.evaluate import run_cli
 
     return run_cli(args)
 

@@ -44,7 +44,7 @@ def _render_pairs(scene, hand, queries, batch, indices, path: Path) -> list[dict
     import matplotlib.image
 
     from graspgmm import quality
-    from graspgmm.render import render_grasp
+    from graspgmm.sim.render import render_grasp
 
     size = 260
     rows = []
@@ -117,14 +117,15 @@ def run_demo(
     from scipy.spatial.transform import Rotation
 
     from graspgmm import quality
-    from graspgmm.evaluation import SUCCESS_SEED, fit_model_by_success
-    from graspgmm.fitting import fit_dataset, plot_slice, plot_sweep
+    from graspgmm.selection import SUCCESS_SEED, fit_model_by_success
+    from graspgmm.fitting.export import fit_dataset
+    from graspgmm.fitting.plots import plot_slice, plot_sweep
     from graspgmm.generation import run
     from graspgmm.generation.lattice import LatticeTask
-    from graspgmm.geometry import geometry_for_metadata
+    from graspgmm.scenario import geometry_for_metadata
     from graspgmm.hands import get_hand
     from graspgmm.outputs import check_dir, make_dir, write_text
-    from graspgmm.simulation import Scene
+    from graspgmm.sim.scene import Scene
 
     out = check_dir(out_dir, "demo folder")
     t0 = time.perf_counter()
@@ -204,7 +205,7 @@ def run_demo(
 
     with Scene(hand, obj) as scene:
         shown = _render_pairs(scene, hand, q, batch, [0, 1, 2, 3], out / "planned_grasps.png")
-        from graspgmm.render import render_grasps
+        from graspgmm.sim.render import render_grasps
 
         render_grasps(scene, ds, out / "training_grasps.png")
 

@@ -15,7 +15,7 @@ Link frames are URDF link frames, not the inertial frames PyBullet places bodies
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -33,8 +33,6 @@ __all__ = [
     "MAX_OBJECT_HULL_VERTICES",
     "GeometryError",
     "export_geometry",
-    "geometry_for_metadata",
-    "hand_and_object",
 ]
 
 #: Sides of the polygonal prism that stands in for a URDF cylinder (circumscribed).
@@ -482,66 +480,3 @@ def export_geometry(
             "hulls": _object_hulls(obj, decomposition_cache, int(cap)),
         },
     }
-
-
-def hand_and_object(metadata: Mapping[str, Any]) -> tuple[Hand, GraspObject]:
-    """The hand and object of a dataset, rebuilt as ``graspgmm evaluate`` rebuilds them.
-
-    The metadata is parsed by :meth:`graspgmm.evaluation.ExecutorSpec.from_metadata`, and the
-    object built as :class:`graspgmm.evaluation.Executor` builds it (a built-in or mesh file
-    at the dataset's scale, or the iCub generator's superquadric, meshed the same way).
-
-    Parameters
-    ----------
-    metadata : mapping
-        A dataset's metadata (``hand``, ``object`` / ``object_source``, ``scale``,
-        ``superquadric`` for iCub datasets).
-
-    Returns
-    -------
-    (Hand, GraspObject)
-    """
-    from graspgmm.evaluation import ExecutorSpec
-    from graspgmm.hands import get_hand
-
-    try:
-        spec = ExecutorSpec.from_metadata(dict(metadata), max_penetration=0.0)
-    except KeyError as exc:
-        raise GeometryError(f"dataset metadata lacks {exc}") from None
-    return get_hand(spec.hand), spec.build_object()
-
-
-def geometry_for_metadata(
-    metadata: Mapping[str, Any],
-    *,
-    decomposition_cache=None,
-    max_object_hull_vertices: int = MAX_OBJECT_HULL_VERTICES,
-) -> dict:
-    """:func:`export_geometry` for the hand and object a dataset's metadata names.
-
-    Parameters
-    ----------
-    metadata : mapping
-        A dataset's metadata (see :func:`hand_and_object`).
-    decomposition_cache : path, optional
-        CoACD cache folder (see :func:`graspgmm.objects.convex_decomposition`).
-    max_object_hull_vertices : int
-        Cap on the vertices of each object hull (see :func:`export_geometry`).
-
-    Returns
-    -------
-    dict
-        The ``geometry`` section.
-
-    Raises
-    ------
-    GeometryError, HandError, MeshError
-        Metadata that names no known hand or no readable object, or an unexportable hand.
-    """
-    hand, obj = hand_and_object(metadata)
-    return export_geometry(
-        hand,
-        obj,
-        decomposition_cache=decomposition_cache,
-        max_object_hull_vertices=max_object_hull_vertices,
-    )

@@ -365,7 +365,7 @@ class TableOptions:
 
     def lift_min_hold_for(self, row: Row) -> float:
         """The lift pruning's bar in ``row``'s fit."""
-        from graspgmm.evaluation import lift_min_hold_for
+        from graspgmm.selection import lift_min_hold_for
 
         if self.lift_min_hold is not None:
             return float(self.lift_min_hold)
@@ -373,7 +373,7 @@ class TableOptions:
 
     def lift_rounds_for(self, row: Row) -> int:
         """The lift pruning's most rounds in ``row``'s fit."""
-        from graspgmm.evaluation import lift_rounds_for
+        from graspgmm.selection import lift_rounds_for
 
         if self.lift_rounds is not None:
             return int(self.lift_rounds)
@@ -552,7 +552,7 @@ def _quiet_stdout():
 
 
 def _evaluate_supports_check() -> bool:
-    from graspgmm.evaluation import evaluate
+    from graspgmm.evaluation.evaluate import evaluate
 
     return "check_geometry" in inspect.signature(evaluate).parameters
 
@@ -639,7 +639,7 @@ def _generate(row: Row, source: str, size: int, out: Path, opts: TableOptions):
 
 def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
     from graspgmm.dataset import GraspDataset
-    from graspgmm.fitting import fit_dataset
+    from graspgmm.fitting.export import fit_dataset
 
     ds = GraspDataset.load(data)
     if len(ds) == 0:
@@ -659,7 +659,7 @@ def _fit(data: Path, out: Path, opts: TableOptions) -> dict:
     info: dict = {"k": int(result.k), "rule": result.rule}
     model = result.model
     if success:
-        from graspgmm.evaluation import SIGMA_GRID, fit_model_by_success
+        from graspgmm.selection import SIGMA_GRID, fit_model_by_success
 
         # The same pipeline as `graspgmm fit`: K by success, K and sigma together, the
         # landing pruning, the lift pruning.
@@ -717,7 +717,7 @@ def _core_batch_us(
     ds = GraspDataset.load(data)
     if check:
         try:
-            from graspgmm.geometry import geometry_for_metadata
+            from graspgmm.scenario import geometry_for_metadata
 
             model = graspgmm.GmmModel.load(model_path)
             if model.geometry is None:
@@ -741,7 +741,7 @@ def _core_batch_us(
 
 
 def _evaluate(model: Path, data: Path, out: Path, opts: TableOptions, check: bool | None) -> dict:
-    from graspgmm.evaluation import evaluate
+    from graspgmm.evaluation.evaluate import evaluate
 
     kwargs = {
         "dataset": data,
@@ -1028,8 +1028,8 @@ def _contact_geometry(row: Row) -> dict:
     """
     if row.hand != "icub":
         return {}
-    from graspgmm.evaluation import LIFT_HULL_TOLERANCE
-    from graspgmm.simulation import CONVEX_BOUND_TOLERANCE
+    from graspgmm.sim.lift import LIFT_HULL_TOLERANCE
+    from graspgmm.sim.scene import CONVEX_BOUND_TOLERANCE
 
     return {
         "object_collision": "convex",
@@ -1059,7 +1059,7 @@ def _lift_interval(summary: dict) -> list:
 
     Recomputed from the rate and its queries, so evaluations written before the summaries
     carried ``lift_rate_ci95`` get one too (the rate is a count over the queries)."""
-    from graspgmm.evaluation import rate_interval
+    from graspgmm.evaluation.stats import rate_interval
 
     rate, n = summary.get("lift_rate"), summary.get("lift_queries")
     if rate is None or not n:
@@ -1069,7 +1069,7 @@ def _lift_interval(summary: dict) -> list:
 
 def table_records(results: Sequence[RowResult]) -> list[dict]:
     """One flat record per row (the CSV's columns, the JSON's objects)."""
-    from graspgmm.evaluation import PAPER_TABLE_I
+    from graspgmm.evaluation.evaluate import PAPER_TABLE_I
 
     recs = []
     for r in results:
@@ -1376,7 +1376,7 @@ def write_outputs(
 
 
 def _k_range(text: str) -> tuple[int, int]:
-    from graspgmm.fitting import _k_range as parse
+    from graspgmm.commands.fit import _k_range as parse
 
     return parse(text)
 

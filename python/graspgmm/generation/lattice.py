@@ -261,7 +261,7 @@ class LatticeTask:
     @property
     def scene(self):
         if self._scene is None:
-            from graspgmm.simulation import Scene
+            from graspgmm.sim.scene import Scene
 
             self._scene = Scene(self.hand, self.object)
         return self._scene

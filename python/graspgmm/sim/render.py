@@ -10,7 +10,7 @@ import pybullet as pb
 from scipy.spatial.transform import Rotation
 
 from graspgmm.dataset import GraspDataset
-from graspgmm.simulation import Scene
+from graspgmm.sim.scene import Scene
 
 __all__ = ["render_grasp", "render_grasps"]
 
@@ -72,9 +72,9 @@ def render_view(
         list(map(float, eye)),
         list(map(float, target)),
         list(map(float, up)),
-        physicsClientId=scene._cid,
+        physicsClientId=scene.client,
     )
-    proj = pb.computeProjectionMatrixFOV(fov, 1.0, 0.01, far, physicsClientId=scene._cid)
+    proj = pb.computeProjectionMatrixFOV(fov, 1.0, 0.01, far, physicsClientId=scene.client)
     _, _, rgba, _, _ = pb.getCameraImage(
         size,
         size,
@@ -83,7 +83,7 @@ def render_view(
         renderer=pb.ER_TINY_RENDERER,
         lightDirection=[1, 1, 2],
         shadow=0,
-        physicsClientId=scene._cid,
+        physicsClientId=scene.client,
     )
     return np.asarray(rgba, dtype=np.uint8).reshape(size, size, 4)[:, :, :3]
 

@@ -366,6 +366,21 @@ class Scene:
         }
 
     @property
+    def client(self) -> int:
+        """The PyBullet client id of this scene (``physicsClientId``)."""
+        return self._cid
+
+    @property
+    def joint_indices(self) -> list[int]:
+        """PyBullet joint index of each of the hand's joints, in ``hand.joint_names`` order."""
+        return list(self._jidx)
+
+    @property
+    def link_indices(self) -> dict[str, int]:
+        """PyBullet link index of each hand link by name (the base link is -1)."""
+        return dict(self._link_index)
+
+    @property
     def hull_slack(self) -> float:
         """How far (m) the object reaches out of the hull body that bounds its distances: 0,
         except with ``object_collision="convex"`` (a coarser hull, :meth:`closest_points`)."""

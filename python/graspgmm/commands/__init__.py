@@ -1,0 +1,1 @@
+"""The subcommands of ``graspgmm``: one module each, registered by :mod:`graspgmm.cli`."""

@@ -1,0 +1,47 @@
+"""The evaluation harness (paper, section IV and Table I): ``graspgmm evaluate MODEL``.
+
+Pipeline
+--------
+1. **Queries** (:func:`sample_queries`). Query ``i`` draws from its own generator
+   ``default_rng([seed, i])``: a direction ``u`` uniform on the sphere, a distance ``d``
+   uniform in ``[0.03, 0.50]`` m and an orientation uniform on SO(3)
+   (``Rotation.random``). The palm position is the outermost point of the ray ``c + r u``
+   from the object's centre of mass ``c`` whose distance to the surface is ``d``, found by
+   marching inward from ``r = R + d`` (``R``: the largest vertex distance from ``c``) with
+   steps of ``dist(r) - d`` (the distance is 1-Lipschitz along the ray, so no crossing is
+   skipped). Surface distances come from :class:`SurfaceDistance`: a k-d tree over 20,000
+   surface samples bounds the distance from above, then exact point-triangle distances to
+   every face whose bounding box is within that bound.
+2. **Planning**: :meth:`graspgmm.Planner.plan_batch` with the object at the world origin
+   (world = object frame); single :meth:`~graspgmm.Planner.plan` calls are timed through
+   Python (timings are reported, never asserted).
+3. **Baseline** (:class:`NearestGraspBaseline`): the training grasp nearest to the query in
+   the model's normalized query space (position and encoded orientation), by a k-d tree.
+4. **Execution** (:class:`Executor`), the generator's own judge (``LatticeTask.evaluate``):
+   place the open hand at the palm pose with the output joints and the hand's pre-grasp
+   joints, measure the clearance, close the fingers until contact
+   (:meth:`Scene.close_fingers`), collect the contacts with the dataset's merge radius, and
+   compute the Ferrari-Canny L1 epsilon with the dataset's friction model. Criteria:
+
+   * *feasible*: the output joints are finite and within the hand's limits (out-of-limit
+     outputs are clipped for the execution, so the other criteria are still measured);
+   * *collision-free*: the open hand penetrates the object by at most ``max_penetration``
+     (1 mm) at placement;
+   * *force-closure*: epsilon > 0.
+
+   Success is all three.
+5. **Robust success**: the object's true pose differs from the one the grasp was planned for
+   by a rotation about its centre of mass (uniform axis, angle ``N(0, sigma_rot)``) and a
+   translation ``N(0, sigma_pos^2 I)``, drawn from ``default_rng([seed, i, 1])``, the same
+   perturbation for both methods. The hand pose in the true object frame is
+   ``T_noise^-1 * H``.
+6. **Hand motion**: position distance and rotation angle from the query pose to the executed
+   (nominal) pose, for both methods.
+
+Every per-query result depends only on ``seed`` and ``i``, never on the number of workers.
+
+The light path, :func:`planned_success`, runs steps 1, 2 and 4 for the planner's nominal
+grasps only, with the same code, so its success rate equals :func:`evaluate`'s on the same
+queries; :func:`success_scores` measures every K of a sweep with it, on one worker pool, to
+choose K by grasp success (:func:`fit_model_by_success`, ``graspgmm fit``'s default).
+"""

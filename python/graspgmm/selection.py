@@ -1,0 +1,689 @@
+"""Model selection by simulated success: K, sigma and the components a model keeps.
+"""
+
+from __future__ import annotations
+
+import inspect
+
+import numpy as np
+
+import graspgmm
+from graspgmm.evaluation.evaluate import (
+    PLANNED_OPTIONS,
+    EvaluationError,
+    _check_run_options,
+    _load_inputs,
+    _planned_runs,
+    planned_success,
+)
+from graspgmm.scenario import ExecutorSpec
+from graspgmm.sim.judge import _COL, DEFAULT_MAX_PENETRATION, _success, execute_all
+
+__all__ = [
+    "LIFT_SEED",
+    "SUCCESS_SEED",
+    "fit_model_by_success",
+    "rechoose_sigma",
+    "success_scores",
+]
+
+#: Seed offset of the queries that choose K by success (``graspgmm fit``, ``graspgmm table``):
+#: K is never chosen on the final evaluation's queries (seed 0 by default).
+SUCCESS_SEED = 7919
+
+
+def component_mean_grasps(model) -> tuple[np.ndarray, np.ndarray]:
+    """Each component's mean as a grasp: palm pose (object frame) and model outputs.
+
+    Parameters
+    ----------
+    model : graspgmm.GmmModel
+        With an orientation encoding (position, encoded orientation, then the outputs).
+
+    Returns
+    -------
+    poses : ndarray, shape (K, 7)
+    outputs : ndarray, shape (K, n_out)
+    """
+    enc = model.orientation_encoding
+    if enc is None:
+        raise EvaluationError("the model has no orientation encoding: its means are no poses")
+    x = model.means * model.scale + model.mean  # physical units: z * scale + mean
+    q = x[:, model.query_dims]
+    quat = graspgmm.decode_orientation(q[:, 3:], enc)
+    return np.c_[q[:, :3], quat], x[:, model.output_dims]
+
+
+def validate_components(
+    fit_result,
+    dataset_path,
+    ks=None,
+    *,
+    workers: int = 1,
+    max_penetration: float = DEFAULT_MAX_PENETRATION,
+    progress: bool = False,
+) -> dict[int, np.ndarray]:
+    """Execute every component's mean grasp; the model of each K keeps the ones that succeed.
+
+    A Gaussian fitted to grasps from two sides of a thin part has a mean that grasps neither
+    (on the GraspIt! P-51 at K = 160, 90 of 160 means fail), and the planner's projection lands
+    near that mean. The masks go to ``fit_result.component_masks``, so that
+    :meth:`~graspgmm.fitting.FitResult.model_for` exports only the kept components (priors
+    renormalized; metadata ``components_validated``). A K whose means all fail keeps all.
+
+    Parameters
+    ----------
+    fit_result : graspgmm.fitting.FitResult
+    dataset_path : path
+        The training set the fit used (its metadata name the hand, object and contact model).
+    ks : iterable of int, optional
+        Default: every K fitted.
+    workers, max_penetration, progress
+        As in :func:`evaluate`.
+
+    Returns
+    -------
+    dict of int to ndarray of bool, shape (K,)
+    """
+    fits = fit_result.fits
+    ks = fits.ks.tolist() if ks is None else [int(k) for k in ks]
+    fit_result.component_masks.clear()
+    models = [fit_result.model_for(k) for k in ks]
+    _, _, ds, _ = _load_inputs(None, dataset_path, models[0])
+    grasps = [component_mean_grasps(m) for m in models]
+    poses = np.concatenate([g[0] for g in grasps])
+    outputs = np.concatenate([g[1] for g in grasps])
+    spec = ExecutorSpec.from_metadata(ds.metadata, max_penetration)
+    ok = _success(execute_all(spec, poses, outputs, workers, progress, desc="validate components"))
+    masks, a = {}, 0
+    for k in ks:
+        masks[k] = ok[a : a + k]
+        a += k
+    fit_result.component_masks.update(masks)
+    return masks
+
+
+def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, float]:
+    """Planned-grasp success per K of a sweep, for ``choose_k(sweep, "scores", scores=...)``.
+
+    Every K's model (:meth:`~graspgmm.fitting.FitResult.model_for`) is measured by the light
+    path, :func:`planned_success`, on the same queries; all executions run in one pool.
+
+    Parameters
+    ----------
+    fit_result : graspgmm.fitting.FitResult
+    dataset_path : path
+        The training set the fit used.
+    ks : iterable of int, optional
+        Default: every K of the sweep.
+    **kwargs
+        Options of :func:`planned_success` (:data:`PLANNED_OPTIONS`: ``queries``, ``seed``,
+        ``sigma``, ``workers``, ``check_geometry``, ...). ``seed`` defaults to
+        :data:`SUCCESS_SEED`, not :func:`evaluate`'s 0, so that K is not chosen on the
+        final report's queries; ``progress`` defaults to False. ``validate`` (default True)
+        first runs :func:`validate_components`, so that each K is scored, and exported, with
+        the components whose mean grasp succeeds; False keeps every component (the paper's
+        mixture).
+
+    Returns
+    -------
+    dict of int to float
+
+    Raises
+    ------
+    EvaluationError
+        Unknown options, an empty ``ks``, a K the sweep did not fit, bad option values.
+    """
+    validate = bool(kwargs.pop("validate", True))
+    unknown = sorted(set(kwargs) - set(PLANNED_OPTIONS))
+    if unknown:
+        raise EvaluationError(
+            f"success_scores: unknown option(s) {', '.join(unknown)}; known: "
+            + ", ".join(PLANNED_OPTIONS)
+        )
+    fits = fit_result.fits
+    ks = fits.ks.tolist() if ks is None else list(dict.fromkeys(int(k) for k in ks))
+    if not ks:
+        raise EvaluationError("success_scores: no K to evaluate")
+    missing = sorted(set(ks) - set(fits.ks.tolist()))
+    if missing:
+        raise EvaluationError(
+            f"success_scores: K = {missing} not fitted (the sweep has {fits.ks.tolist()})"
+        )
+    sig = inspect.signature(planned_success).parameters
+    opts = {k: sig[k].default for k in PLANNED_OPTIONS}
+    opts.update(seed=SUCCESS_SEED, progress=False)
+    opts.update(kwargs)
+    queries, workers = _check_run_options(
+        opts["queries"], opts["workers"], opts["seed"], opts["sigma"], opts["max_penetration"]
+    )
+    opts.update(queries=queries, workers=workers)
+    if validate:
+        validate_components(
+            fit_result,
+            dataset_path,
+            ks,
+            workers=workers,
+            max_penetration=opts["max_penetration"],
+            progress=opts["progress"],
+        )
+    else:
+        fit_result.component_masks.clear()
+    models = [fit_result.model_for(k) for k in ks]
+    _, _, ds, ds_path = _load_inputs(None, dataset_path, models[0])
+    runs = _planned_runs(models, ds, ds_path, **opts)
+    return {k: r["summary"]["success_rate"] for k, r in zip(ks, runs, strict=True)}
+
+
+#: The planner thresholds :func:`choose_sigma` tries, the paper's first.
+SIGMA_GRID = (1.0, 0.5, 0.2, 0.1)
+
+
+def choose_sigma(
+    fit_result, dataset_path, k: int, sigmas=SIGMA_GRID, **kwargs
+) -> tuple[float, dict[float, float]]:
+    """The planner threshold σ by grasp success, for the model of K ``k``.
+
+    With validated components (:func:`validate_components`) a projection that lands nearer the
+    mean grasp succeeds more often: at the K of Table I, σ = 0.2 raised success over σ = 1 on
+    every Barrett object measured (docs/results.md). σ is chosen like K, by
+    :func:`planned_success` on held-out queries (seed :data:`SUCCESS_SEED` by default), and
+    the model carries it: ``fit_result.base_metadata["planner_sigma"]``, which the planner
+    uses by default (ties keep the larger σ, the paper's side).
+
+    Parameters
+    ----------
+    fit_result : graspgmm.fitting.FitResult
+    dataset_path : path
+    k : int
+        A K of the sweep.
+    sigmas : iterable of float
+    **kwargs
+        Options of :func:`planned_success` except ``sigma`` (``queries``, ``seed``, ...).
+
+    Returns
+    -------
+    sigma : float
+    scores : dict of float to float
+    """
+    if "sigma" in kwargs:
+        raise EvaluationError("choose_sigma: pass the candidates as `sigmas`, not `sigma`")
+    sigmas = sorted({float(s) for s in sigmas}, reverse=True)
+    if not sigmas:
+        raise EvaluationError("choose_sigma: no sigma to evaluate")
+    fit_result.base_metadata.pop("planner_sigma", None)
+    scores = _sigma_scores(fit_result.model_for(k), dataset_path, sigmas, kwargs)
+    return _record_sigma(fit_result, scores), scores
+
+
+def _sigma_scores(model, dataset_path, sigmas, kwargs: dict) -> dict[float, float]:
+    """Success of ``model`` at each σ, on the same queries (seed :data:`SUCCESS_SEED` unless
+    ``kwargs`` give one)."""
+    opts = {"seed": SUCCESS_SEED, "progress": False, **kwargs}
+    return {
+        s: planned_success(model=model, dataset=dataset_path, sigma=s, **opts)["summary"][
+            "success_rate"
+        ]
+        for s in sigmas
+    }
+
+
+def _record_sigma(fit_result, scores: dict) -> float:
+    """The best σ of ``scores`` (ties: the larger), recorded as the model's ``planner_sigma``
+    with ``sigma_success``."""
+    sigmas = sorted(scores, reverse=True)
+    best = max(sigmas, key=lambda s: (scores[s], s))
+    fit_result.base_metadata["planner_sigma"] = best
+    fit_result.base_metadata["sigma_success"] = {
+        "sigmas": sigmas,
+        "success": [float(scores[s]) for s in sigmas],
+    }
+    return best
+
+
+#: K candidates (the best by success at σ = 1) whose σ is chosen before K is final.
+SIGMA_K_CANDIDATES = 3
+
+
+def choose_k_and_sigma(
+    fit_result, dataset_path, scores: dict, sigmas=SIGMA_GRID, top=SIGMA_K_CANDIDATES, **kwargs
+) -> tuple[int, float, dict]:
+    """K and σ together: σ by :func:`choose_sigma` for each of the ``top`` K that scored best
+    at σ = 1 (``scores``, from :func:`success_scores`), then the pair with the highest success.
+
+    K alone is scored at σ = 1, and a smaller σ helps models of many components more than
+    models of few: on the built-in airplane (17 Dec) K = 10 (3 components kept) scored best at
+    σ = 1 (87.5% against 83% at K = 100 and 140), reached only 94% at σ = 0.5, and the planner
+    then leaned on the geometry check's fallback for 60% of its queries. Ties keep the better
+    K at σ = 1. The winner's σ is the model's (``planner_sigma``, ``sigma_success``); metadata
+    ``k_sigma``: the K tried and their σ scores.
+
+    Returns
+    -------
+    k : int
+    sigma : float
+    sigma_scores : dict of float to float
+        The winner's.
+    """
+    from graspgmm.fitting.em import choose_k
+
+    first = choose_k(fit_result.sweep, "scores", scores=scores)
+    ranked = [first] + [
+        kk for kk in sorted(scores, key=lambda kk: (-scores[kk], kk)) if kk != first
+    ]
+    tried = []
+    for kk in ranked[: max(1, int(top))]:
+        _, sc = choose_sigma(fit_result, dataset_path, kk, sigmas, **kwargs)
+        tried.append((kk, sc))
+    # max() keeps the first of equal pairs: the better K at σ = 1, then the larger σ.
+    k, sc = max(tried, key=lambda t: max(t[1].values()))
+    sigma = _record_sigma(fit_result, sc)  # the last choose_sigma recorded another K's
+    fit_result.base_metadata["k_sigma"] = [
+        {
+            "k": int(kk),
+            "sigmas": sorted(v, reverse=True),
+            "success": [float(v[sg]) for sg in sorted(v, reverse=True)],
+        }
+        for kk, v in tried
+    ]
+    return int(k), float(sigma), sc
+
+
+def fit_model_by_success(
+    fit_result,
+    dataset_path,
+    sigmas=SIGMA_GRID,
+    landing_queries: int = 0,
+    lift_queries: int = 0,
+    lift_min_hold: float | None = None,
+    lift_rounds: int | None = None,
+    **kwargs,
+) -> tuple:
+    """Choose K of a sweep by :func:`success_scores`, then K and σ together among the best K by
+    :func:`choose_k_and_sigma`, export that K's model and, with ``landing_queries``, prune it
+    by :func:`prune_by_landing`; with ``lift_queries``, then prune it by the lift test
+    (:func:`prune_by_lift`). When the prunings dropped components, σ is scored again on what
+    is left (:func:`rechoose_sigma`, same queries as σ's first choice).
+
+    The model's metadata get ``k_rule = "success"`` and ``k_success``: the queries, the seed,
+    the K evaluated, their success rates and the K the likelihood rule of the fit picked; and
+    ``planner_sigma`` and ``sigma_success``.
+
+    Parameters
+    ----------
+    fit_result : graspgmm.fitting.FitResult
+        A sweep (:func:`graspgmm.fitting.fit_dataset` with a rule, not an explicit K).
+    dataset_path : path
+    sigmas : iterable of float or None
+        Candidates for σ, tried at the chosen K; None keeps σ = 1 (no ``planner_sigma``).
+    landing_queries : int
+        Queries per round of :func:`prune_by_landing` (seed :data:`LANDING_SEED` plus the
+        seed offset of ``seed``); 0 (default) skips it.
+    lift_queries : int
+        Queries of :func:`prune_by_lift` (seed :data:`LIFT_SEED` plus the seed offset); 0
+        (default) skips it.
+    lift_min_hold : float or None
+        The lift pruning's bar (share of a component's grasps that must hold); None
+        (default): the hand's, :func:`lift_min_hold_for`.
+    lift_rounds : int or None
+        The lift pruning's most rounds (each with fresh queries, run only while the previous
+        one dropped components); None (default): the hand's, :func:`lift_rounds_for`.
+    **kwargs
+        Passed to :func:`success_scores` (``ks``, ``validate`` and the options of
+        :func:`planned_success`; K is scored at ``sigma``, by default 1).
+
+    Returns
+    -------
+    k : int
+    scores : dict of int to float
+    model : graspgmm.GmmModel
+    """
+    from graspgmm.fitting.em import choose_k
+
+    if fit_result.sweep is None:
+        raise EvaluationError("choosing K by success needs a sweep, not an explicit K")
+    for key in ("planner_sigma", "sigma_success", "k_sigma"):
+        fit_result.base_metadata.pop(key, None)
+    scores = success_scores(fit_result, dataset_path, **kwargs)
+    k = choose_k(fit_result.sweep, "scores", scores=scores)
+    if sigmas is not None:
+        opts = {k_: v for k_, v in kwargs.items() if k_ not in ("ks", "validate", "sigma")}
+        k, _, _ = choose_k_and_sigma(fit_result, dataset_path, scores, sigmas, **opts)
+    sig = inspect.signature(planned_success).parameters
+    fit_result.base_metadata["k_success"] = {
+        "queries": int(kwargs.get("queries", sig["queries"].default)),
+        "seed": int(kwargs.get("seed", SUCCESS_SEED)),
+        "ks": sorted(scores),
+        "success": [float(scores[kk]) for kk in sorted(scores)],
+        "k_likelihood": int(fit_result.k),
+        "validated": bool(kwargs.get("validate", True)),
+    }
+    model = fit_result.model_for(k, rule="success")
+    exported = model.n_components
+    opts = {
+        k_: v
+        for k_, v in kwargs.items()
+        if k_ in PLANNED_OPTIONS
+        and k_ not in ("queries", "seed", "lift")
+        and (k_ != "sigma" or sigmas is None)
+    }
+    offset = int(kwargs.get("seed", SUCCESS_SEED)) - SUCCESS_SEED
+    if landing_queries:
+        model, _ = prune_by_landing(
+            model, dataset_path, queries=landing_queries, seed=LANDING_SEED + offset, **opts
+        )
+    if lift_queries:
+        model, _ = prune_by_lift(
+            model,
+            dataset_path,
+            lift_queries,
+            LIFT_SEED + offset,
+            min_success=lift_min_hold,
+            rounds=lift_rounds,
+            **opts,
+        )
+    if sigmas is not None and model.n_components < exported:
+        model, _ = rechoose_sigma(
+            model,
+            dataset_path,
+            sigmas,
+            queries=int(kwargs.get("queries", sig["queries"].default)),
+            seed=int(kwargs.get("seed", SUCCESS_SEED)),
+            **opts,
+        )
+    return k, scores, model
+
+
+def rechoose_sigma(model, dataset_path, sigmas=SIGMA_GRID, **kwargs) -> tuple:
+    """σ again, on a model the prunings changed: another σ replaces the model's only when it
+    scores strictly higher.
+
+    σ is chosen on the validated mixture (:func:`choose_k_and_sigma`), before
+    :func:`prune_by_landing` and :func:`prune_by_lift` drop components. With few components
+    left, the σ-boundary the planner projects onto can lie where every component's grasp
+    collides, and the geometry check then has nothing to fall back on: on the iCub cuboid
+    (17 Dec, 500 starts) the lift pruning left 2 of 4 components, and success at the chosen
+    σ = 1 fell from 99.2% to 91.2%, every failure a collision; at σ = 0.5 the same 2
+    components scored 100% on 200 queries. Keeping σ on ties leaves a model the prunings
+    barely changed as it was.
+
+    Parameters
+    ----------
+    model : graspgmm.GmmModel
+        The pruned model; its ``planner_sigma`` (else 1) is the σ to beat.
+    dataset_path : path
+    sigmas : iterable of float
+        Candidates; the model's σ is scored with them.
+    **kwargs
+        Options of :func:`planned_success` except ``sigma`` (``queries``, ``seed``, ...;
+        ``seed`` defaults to :data:`SUCCESS_SEED`, the queries σ was first chosen on).
+
+    Returns
+    -------
+    model : graspgmm.GmmModel
+        The same components, with ``planner_sigma`` the winner and metadata ``sigma_pruned``.
+    record : dict
+        ``{"components", "from", "sigmas", "success", "planner_sigma"}``: the model's size,
+        the σ it came with, the σ scored (largest first), their success, the σ kept.
+
+    Raises
+    ------
+    EvaluationError
+        ``sigma`` among the options, no candidate, or bad options of :func:`planned_success`.
+    """
+    if "sigma" in kwargs:
+        raise EvaluationError("rechoose_sigma: pass the candidates as `sigmas`, not `sigma`")
+    candidates = {float(s) for s in sigmas}
+    if not candidates:
+        raise EvaluationError("rechoose_sigma: no sigma to evaluate")
+    current = float(model.metadata.get("planner_sigma", 1.0))
+    grid = sorted(candidates | {current}, reverse=True)
+    scores = _sigma_scores(model, dataset_path, grid, kwargs)
+    best = max(grid, key=lambda s: (scores[s], s))
+    chosen = best if scores[best] > scores[current] else current
+    record = {
+        "components": int(model.n_components),
+        "from": current,
+        "sigmas": grid,
+        "success": [float(scores[s]) for s in grid],
+        "planner_sigma": chosen,
+    }
+    md = dict(model.metadata)
+    md["planner_sigma"] = chosen
+    md["sigma_pruned"] = record
+    return subset_model(model, np.ones(model.n_components, dtype=bool), md), record
+
+
+#: Seed of the queries whose landings prune components (:func:`prune_by_landing`): neither
+#: the K choice's (:data:`SUCCESS_SEED`) nor the final evaluation's (0).
+LANDING_SEED = 104729
+#: :func:`prune_by_landing`'s defaults: queries per round, the least success a component's
+#: landings must reach, the landings below which a component is not judged, rounds.
+DEFAULT_LANDING_QUERIES = 2000
+DEFAULT_LANDING_MIN_SUCCESS = 0.8
+DEFAULT_LANDING_MIN_COUNT = 3
+DEFAULT_LANDING_ROUNDS = 3
+#: Seed of the queries whose lift tests prune components (``prune_by_landing(judge="lift")``):
+#: none of :data:`SUCCESS_SEED`, :data:`LANDING_SEED` and the evaluation's 0.
+LIFT_SEED = 1299709
+#: ``prune_by_landing(judge="lift")``'s defaults: the least share of a component's planned
+#: grasps that must hold in the lift test, and its rounds (each lift test costs about 20
+#: executions, so one round). Training grasps replayed hold 20-95% (docs/evaluation.md), so
+#: the bar is lower than the landing bar.
+DEFAULT_LIFT_MIN_HOLD = 0.5
+DEFAULT_LIFT_ROUNDS = 1
+#: The lift pruning's rounds per hand where they differ from :data:`DEFAULT_LIFT_ROUNDS`. On
+#: the 1,500-start iCub cylinder (17 Dec) one round of 200 queries dropped 4 of 20 components
+#: and kept one whose planned grasps then held 7 of 15 times in the evaluation's lift test (8
+#: of its 10 failures, lift 87%); a second round of 200 fresh queries dropped exactly that
+#: one, and lift rose to 95% with success unchanged at 99.6% (docs/results.md). A second
+#: round runs only when the first dropped components.
+LIFT_ROUNDS_BY_HAND = {"icub": 2}
+#: The lift bar per hand where it differs from :data:`DEFAULT_LIFT_MIN_HOLD`. On the 1,500-start
+#: iCub cuboid (judged on the concave mesh, before the convex contact geometry) the bar of 0.5
+#: left 40 components whose planned grasps held 86.7% of the time on 150 evaluation queries;
+#: 0.75 dropped two more and held 90.0%, success 98.0 -> 98.7% (docs/results.md, "iCub cuboid
+#: at 1,500 starts").
+LIFT_MIN_HOLD_BY_HAND = {"icub": 0.75}
+
+
+def lift_min_hold_for(hand) -> float:
+    """The least share of a component's planned grasps that must hold in the lift test, for
+    ``hand`` (a name; :data:`LIFT_MIN_HOLD_BY_HAND`, else :data:`DEFAULT_LIFT_MIN_HOLD`)."""
+    return float(LIFT_MIN_HOLD_BY_HAND.get(str(hand), DEFAULT_LIFT_MIN_HOLD))
+
+
+def lift_rounds_for(hand) -> int:
+    """The lift pruning's most rounds for ``hand`` (a name; :data:`LIFT_ROUNDS_BY_HAND`, else
+    :data:`DEFAULT_LIFT_ROUNDS`)."""
+    return int(LIFT_ROUNDS_BY_HAND.get(str(hand), DEFAULT_LIFT_ROUNDS))
+
+
+#: What ``prune_by_landing`` judges a landing by: the metadata key of its record and the rule.
+_JUDGES = {
+    "success": (
+        "components_landing",
+        "components whose planned grasps on held-out queries succeed less often than "
+        "min_success (with at least min_landings of them) are dropped, round by round",
+    ),
+    "lift": (
+        "components_lift",
+        "components whose planned grasps on held-out queries hold in the lift test less often "
+        "than min_success (a grasp failing the three criteria does not hold; with at least "
+        "min_landings of them) are dropped, round by round",
+    ),
+}
+
+
+def subset_model(model, keep: np.ndarray, metadata: dict | None = None):
+    """The mixture of ``model``'s components where ``keep`` is true, priors renormalized.
+
+    Parameters
+    ----------
+    model : graspgmm.GmmModel
+    keep : ndarray of bool, shape (K,)
+        At least one true.
+    metadata : dict, optional
+        Replaces the model's (``n_components`` is set either way).
+
+    Returns
+    -------
+    graspgmm.GmmModel
+        With the model's normalization, encoding and geometry.
+    """
+    keep = np.asarray(keep, dtype=bool)
+    if keep.shape != (model.n_components,) or not keep.any():
+        raise EvaluationError(
+            f"keep must be {model.n_components} booleans, at least one true; got {keep.shape}"
+        )
+    md = dict(model.metadata if metadata is None else metadata)
+    md["n_components"] = int(keep.sum())
+    w = np.asarray(model.priors)[keep]
+    return graspgmm.GmmModel(
+        w / w.sum(),
+        np.asarray(model.means)[keep],
+        np.asarray(model.covariances)[keep],
+        list(model.query_dims),
+        list(model.output_dims),
+        np.asarray(model.mean),
+        np.asarray(model.scale),
+        model.orientation_encoding,
+        md,
+        geometry=model.geometry,
+    )
+
+
+def prune_by_landing(
+    model,
+    dataset_path,
+    *,
+    queries: int = DEFAULT_LANDING_QUERIES,
+    seed: int = LANDING_SEED,
+    min_success: float = DEFAULT_LANDING_MIN_SUCCESS,
+    min_landings: int = DEFAULT_LANDING_MIN_COUNT,
+    rounds: int = DEFAULT_LANDING_ROUNDS,
+    workers: int = 1,
+    progress: bool = False,
+    judge: str = "success",
+    **kwargs,
+) -> tuple:
+    """Drop the components whose planned grasps fail: the planner's own landings, judged.
+
+    A component's mean grasp can succeed while the grasps the planner actually returns near
+    it fail: the projection lands on the ends of its long axes, and on thin parts a grasp
+    1-2 mm from a good one can lose force closure (on the built-in airplane one component
+    received 61 of 1,000 queries and 42 of them failed, with its mean grasp and 15 of 16
+    random points as near succeeding). So the model plans ``queries`` held-out queries
+    (:func:`planned_success`, seed ``seed + round``), each executed grasp is credited to the
+    component that produced it, and every component with at least ``min_landings`` landings
+    and a success rate below ``min_success`` is dropped. The queries of a dropped component
+    land elsewhere, so this repeats, with fresh queries, until nothing is dropped or for
+    ``rounds`` rounds. All components are never dropped.
+
+    With ``judge="lift"`` a landing counts as good only when it also holds in
+    :class:`LiftTest` (``planned_success(lift=True)``): force closure says a grasp could
+    resist any wrench with unbounded finger forces, the lift test that the hand's bounded
+    torques hold the object. On the built-in airplane, whose thin parts many components
+    grasp, that is where the planner's grasps fall short (docs/results.md).
+
+    Parameters
+    ----------
+    model : graspgmm.GmmModel
+        With its planner σ in its metadata (``planner_sigma``) unless ``sigma`` is given.
+    dataset_path : path
+        The training set (its metadata name the hand, object and contact model).
+    queries, seed, min_success, min_landings, rounds
+        As above; ``queries`` 0 returns the model unchanged.
+    workers, progress
+        As in :func:`evaluate`.
+    judge : {"success", "lift"}
+        What makes a landing good: the three criteria, or those and the lift test.
+    **kwargs
+        Other options of :func:`planned_success` (``sigma``, ``check_geometry``, ...).
+
+    Returns
+    -------
+    model : graspgmm.GmmModel
+        The kept components, priors renormalized; metadata ``components_landing`` (judge
+        ``"lift"``: ``components_lift``) records the rule and each round (``components``,
+        ``success``, ``dropped`` as indices into that round's model; with the lift judge also
+        ``lift``, the share of held grasps).
+    record : dict
+        That metadata entry.
+
+    Raises
+    ------
+    EvaluationError
+        Bad options (negative counts, ``min_success`` outside [0, 1]) or files.
+    """
+    for name, v in (("queries", queries), ("rounds", rounds), ("min_landings", min_landings)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
+            raise EvaluationError(f"{name} must be a non-negative integer, got {v!r}")
+    if not (isinstance(min_success, int | float) and 0.0 <= min_success <= 1.0):
+        raise EvaluationError(f"min_success must be in [0, 1], got {min_success!r}")
+    if judge not in _JUDGES:
+        raise EvaluationError(f"judge must be one of {', '.join(_JUDGES)}, got {judge!r}")
+    unknown = sorted(set(kwargs) - set(PLANNED_OPTIONS))
+    fixed = [k for k in ("queries", "seed", "lift") if k in kwargs]
+    if unknown or fixed:
+        raise EvaluationError(f"prune_by_landing: unknown option(s) {', '.join(unknown + fixed)}")
+    key, rule = _JUDGES[judge]
+    lift = judge == "lift"
+    record = {
+        "judge": judge,
+        "queries": int(queries),
+        "seed": int(seed),
+        "min_success": float(min_success),
+        "min_landings": int(min_landings),
+        "rule": rule,
+        "rounds": [],
+    }
+    for r in range(int(rounds) if queries else 0):
+        run = planned_success(
+            model=model,
+            dataset=dataset_path,
+            queries=int(queries),
+            seed=int(seed) + r,
+            workers=workers,
+            progress=progress,
+            lift=lift,
+            **kwargs,
+        )
+        pq = run["per_query"]
+        k = model.n_components
+        ok = pq["plan"][:, _COL["lift"]] > 0 if lift else _success(pq["plan"])
+        landed = np.bincount(pq["plan_component"], minlength=k)
+        good = np.bincount(pq["plan_component"], weights=ok, minlength=k)
+        # success < min_success  <=>  good < min_success * landed (no division by zero)
+        bad = (landed >= min_landings) & (good < min_success * landed)
+        if bad.all():
+            bad[:] = False
+        rd = {
+            "components": int(k),
+            "success": float(run["summary"]["success_rate"]),
+            "dropped": np.flatnonzero(bad).tolist(),
+        }
+        if lift:
+            rd["lift"] = float(run["summary"]["lift_rate"])
+        record["rounds"].append(rd)
+        if not bad.any():
+            break
+        model = subset_model(model, ~bad)
+    md = dict(model.metadata)
+    md[key] = record
+    return subset_model(model, np.ones(model.n_components, dtype=bool), md), record
+
+
+def prune_by_lift(model, dataset_path, queries: int, seed: int = LIFT_SEED, **kwargs) -> tuple:
+    """``prune_by_landing(judge="lift")`` with the lift defaults of the model's hand (the bar,
+    :func:`lift_min_hold_for`, and the rounds, :func:`lift_rounds_for`); ``kwargs`` as there
+    (``min_success=None`` and ``rounds=None`` mean the hand's)."""
+    hand = model.metadata.get("hand")
+    if kwargs.get("min_success") is None:
+        kwargs["min_success"] = lift_min_hold_for(hand)
+    if kwargs.get("rounds") is None:
+        kwargs["rounds"] = lift_rounds_for(hand)
+    return prune_by_landing(
+        model, dataset_path, queries=int(queries), seed=int(seed), judge="lift", **kwargs
+    )
+

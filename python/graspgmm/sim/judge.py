@@ -1,0 +1,223 @@
+"""The judge: place the open hand, close the fingers, collect contacts and score the grasp.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import sys
+
+import numpy as np
+
+from graspgmm.scenario import ExecutorSpec
+from graspgmm.sim.lift import LiftTest
+
+__all__ = [
+    "EXEC_FIELDS",
+    "Executor",
+]
+
+DEFAULT_MAX_PENETRATION = 1e-3
+_CHUNK = 25  # executions per worker task: small enough for a smooth bar, large for low overhead
+#: Fields of one execution, in :meth:`Executor.execute_many`'s column order.
+EXEC_FIELDS = (
+    "feasible",
+    "collision_free",
+    "force_closure",
+    "clearance",
+    "epsilon",
+    "contacts",
+    "lift",
+)
+
+
+class Executor:
+    """Executes grasps in the generator's PyBullet scene and judges them as generation does.
+
+    Parameters
+    ----------
+    spec : ExecutorSpec
+    """
+
+    def __init__(self, spec: ExecutorSpec) -> None:
+        from graspgmm.hands import get_hand
+        from graspgmm.sim.scene import Scene
+
+        self.spec = spec
+        self.hand = get_hand(spec.hand)
+        self.obj = spec.build_object()
+        self.surface = spec.build_superquadric()
+        # A superquadric's grasps were verified against its convex hull, one closest point per
+        # link (the generator's verify); judge them the same way. It is exact there (the
+        # superquadrics are convex) and 15-40 times faster than the concave-mesh queries.
+        convex = spec.superquadric is not None
+        self.scene = Scene(self.hand, self.obj, object_collision="convex" if convex else "mesh")
+        self.out_lo, self.out_hi = self.hand.output_limits()
+        self._lift: LiftTest | None = None
+
+    @property
+    def lift(self) -> LiftTest:
+        """The :class:`LiftTest` of this scene, built on first use."""
+        if self._lift is None:
+            self._lift = LiftTest(self.scene, self.spec, mass=self.spec.lift_mass)
+        return self._lift
+
+    def execute(
+        self, pose: np.ndarray, outputs: np.ndarray, lift: bool = False
+    ) -> tuple[dict, np.ndarray]:
+        """Place, close and judge one grasp.
+
+        Parameters
+        ----------
+        pose : ndarray, shape (7,)
+            Palm pose in the object frame.
+        outputs : ndarray, shape (n_out,)
+            Model-output joints.
+        lift : bool
+            Also run the :class:`LiftTest` when the grasp passes the three criteria
+            (``lift`` is NaN when not run, 0 for a grasp failing the criteria).
+
+        Returns
+        -------
+        result : dict
+            The :data:`EXEC_FIELDS`.
+        joint_angles : ndarray, shape (n_all,)
+            Joints after closing.
+        """
+        from graspgmm import quality
+
+        s, scene, obj = self.spec, self.scene, self.obj
+        pose = np.asarray(pose, dtype=float)
+        outputs = np.asarray(outputs, dtype=float).reshape(-1)
+        n_all = len(self.hand.joints)
+        if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(outputs))):
+            res = dict.fromkeys(EXEC_FIELDS[:3], False)
+            res.update(clearance=np.nan, epsilon=0.0, contacts=0, lift=0.0 if lift else np.nan)
+            return res, np.full(n_all, np.nan)
+        feasible = bool(
+            np.all(outputs >= self.out_lo - 1e-9) and np.all(outputs <= self.out_hi + 1e-9)
+        )
+        q0 = self.hand.pregrasp_joints(np.clip(outputs, self.out_lo, self.out_hi))
+        clearance = scene.place(pose, q0, margin=s.max_penetration)
+        q = scene.close_fingers()
+        feasible &= bool(
+            np.all(q >= self.hand.lower - 1e-9) and np.all(q <= self.hand.upper + 1e-9)
+        )
+        c = scene.contacts(merge_radius=s.merge_radius)
+        eps = 0.0
+        normals = c.normals
+        if self.surface is not None and len(c):
+            # The superquadric's own normals, as its generator verified them: Bullet's normal on
+            # the tessellated hull is off by up to several degrees at the rounded edges and
+            # corners, enough to flip a grasp whose contacts sit at the rim of their cones.
+            normals = -self.surface.normals(c.points)
+        if len(c) >= 2:
+            eps = quality.ferrari_canny_l1(
+                c.points,
+                normals,
+                obj.center_of_mass,
+                obj.characteristic_radius,
+                mu=s.mu,
+                contact_model=s.contact_model,
+                patch_radius=s.patch_radius,
+            )
+        res = {
+            "feasible": feasible,
+            "collision_free": bool(clearance >= -s.max_penetration),
+            "force_closure": bool(eps > 0),
+            "clearance": float(clearance),
+            "epsilon": float(eps),
+            "contacts": len(c),
+            "lift": np.nan,
+        }
+        if lift:
+            good = res["feasible"] and res["collision_free"] and res["force_closure"]
+            res["lift"] = float(self.lift.run(q)) if good else 0.0
+        return res, q
+
+    def execute_many(
+        self, poses: np.ndarray, outputs: np.ndarray, lift: np.ndarray | None = None
+    ) -> np.ndarray:
+        """:meth:`execute` over rows (``lift``: bool per row, default none).
+
+        Returns
+        -------
+        ndarray, shape (N, len(EXEC_FIELDS) + n_all)
+            The fields, then the joints after closing.
+        """
+        rows = []
+        lift = np.zeros(len(poses), dtype=bool) if lift is None else lift
+        for p, o, lf in zip(poses, outputs, lift, strict=True):
+            r, q = self.execute(p, o, bool(lf))
+            rows.append(np.r_[[float(r[k]) for k in EXEC_FIELDS], q])
+        return np.array(rows, dtype=float).reshape(len(poses), -1)
+
+
+_EXECUTOR: Executor | None = None
+
+
+def _init_worker(spec: ExecutorSpec) -> None:
+    global _EXECUTOR
+    # Workers print nothing of their own; PyBullet's C banner must not reach a --json stdout.
+    os.dup2(2, 1)
+    _EXECUTOR = Executor(spec)
+
+
+def _run_chunk(args: tuple) -> tuple[int, np.ndarray]:
+    start, poses, outputs, lift = args
+    return start, _EXECUTOR.execute_many(poses, outputs, lift)
+
+
+def execute_all(
+    spec: ExecutorSpec,
+    poses: np.ndarray,
+    outputs: np.ndarray,
+    workers: int = 1,
+    progress: bool = True,
+    desc: str = "execute",
+    executor: Executor | None = None,
+    lift: np.ndarray | None = None,
+) -> np.ndarray:
+    """Execute N grasps in worker processes (one scene each); rows in input order.
+
+    Returns
+    -------
+    ndarray, shape (N, 6 + n_all)
+        See :meth:`Executor.execute_many`.
+    """
+    from tqdm import tqdm
+
+    n = len(poses)
+    lift = np.zeros(n, dtype=bool) if lift is None else np.asarray(lift, dtype=bool)
+    chunks = [
+        (a, poses[a : a + _CHUNK], outputs[a : a + _CHUNK], lift[a : a + _CHUNK])
+        for a in range(0, n, _CHUNK)
+    ]
+    out: list[np.ndarray | None] = [None] * len(chunks)
+    bar = tqdm(total=n, desc=desc, unit="grasp", disable=not progress, file=sys.stderr)
+    try:
+        if workers == 1:
+            ex = executor or Executor(spec)
+            for k, (_a, p, o, lf) in enumerate(chunks):
+                out[k] = ex.execute_many(p, o, lf)
+                bar.update(len(p))
+        else:
+            ctx = mp.get_context("spawn")  # PyBullet clients must not be forked
+            with ctx.Pool(
+                min(workers, len(chunks)), initializer=_init_worker, initargs=(spec,)
+            ) as pool:
+                for a, rows in pool.imap_unordered(_run_chunk, chunks):
+                    out[a // _CHUNK] = rows
+                    bar.update(len(rows))
+    finally:
+        bar.close()
+    return np.concatenate(out, axis=0)
+
+
+_COL = {k: i for i, k in enumerate(EXEC_FIELDS)}
+
+
+def _success(r: np.ndarray) -> np.ndarray:
+    """Rows of :func:`execute_all` that pass all three criteria, shape (N,) bool."""
+    return (r[:, 0] > 0) & (r[:, 1] > 0) & (r[:, 2] > 0)
+
