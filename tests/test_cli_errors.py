@@ -261,12 +261,12 @@ def test_a_missing_extra_is_named_with_its_pip_command(
 
 def test_an_unexpected_error_keeps_its_traceback(monkeypatch, inputs, tmp_path):
     """A bug (here a KeyError inside the handler) is not dressed up as bad input."""
-    import graspgmm.fitting as fitting
+    import graspgmm.commands.fit as fit_command
 
     def broken(args):
         raise KeyError("a bug")
 
-    monkeypatch.setattr(fitting, "run_cli", broken)
+    monkeypatch.setattr(fit_command, "run", broken)
     with pytest.raises(KeyError, match="a bug"):
         cli.main(
             ["fit", str(inputs["data"]), "--out", str(tmp_path / "m.json"), "--components", "2"]

@@ -7,15 +7,33 @@ import numpy as np
 import pytest
 
 import graspgmm
-from graspgmm.cli import LANDING_QUERIES, SUCCESS_K_STEP, SUCCESS_QUERIES, build_parser, main
-from graspgmm.selection import DEFAULT_LANDING_QUERIES, LANDING_SEED, LIFT_SEED, SIGMA_GRID, SIGMA_K_CANDIDATES, SUCCESS_SEED, choose_sigma, component_mean_grasps, lift_min_hold_for, lift_rounds_for, prune_by_landing, prune_by_lift, rechoose_sigma, subset_model, success_scores, validate_components
-from graspgmm.sim.judge import EXEC_FIELDS, Executor
+from graspgmm.cli import build_parser, main
 from graspgmm.errors import EvaluationError
-from graspgmm.scenario import ExecutorSpec
 from graspgmm.evaluation.evaluate import evaluate, planned_success
-from graspgmm.fitting.export import _file_sha256, fit_dataset
+from graspgmm.fitting.export import file_sha256, fit_dataset
 from graspgmm.generation import run
 from graspgmm.generation.lattice import LatticeTask
+from graspgmm.scenario import ExecutorSpec
+from graspgmm.selection import (
+    DEFAULT_SUCCESS_K_STEP,
+    DEFAULT_SUCCESS_QUERIES,
+    LANDING_SEED,
+    LIFT_SEED,
+    SIGMA_GRID,
+    SIGMA_K_CANDIDATES,
+    SUCCESS_SEED,
+    choose_sigma,
+    component_mean_grasps,
+    lift_min_hold_for,
+    lift_rounds_for,
+    prune_by_landing,
+    prune_by_lift,
+    rechoose_sigma,
+    subset_model,
+    success_scores,
+    validate_components,
+)
+from graspgmm.sim.judge import EXEC_FIELDS, Executor
 
 #: The planner's summary fields, which the light path shares with evaluate().
 PLAN_FIELDS = (
@@ -43,7 +61,7 @@ def trained(tmp_path_factory):
         progress=False,
     )
     assert len(ds) > 60
-    fit = fit_dataset(ds, components=6, seed=0, dataset_sha256=_file_sha256(d / "cyl.npz"))
+    fit = fit_dataset(ds, components=6, seed=0, dataset_sha256=file_sha256(d / "cyl.npz"))
     fit.model.save(d / "cyl.json")
     return d / "cyl.json", d / "cyl.npz", ds
 
@@ -109,7 +127,7 @@ def test_bad_inputs_to_the_light_path(trained) -> None:
 def test_success_is_the_default_rule() -> None:
     args = build_parser().parse_args(["fit", "d.npz", "--out", "m.json"])
     assert args.components == "success"
-    assert args.success_queries == SUCCESS_QUERIES and args.k_step is None
+    assert args.success_queries == DEFAULT_SUCCESS_QUERIES and args.k_step is None
     assert build_parser().parse_args(["fit", "d.npz", "--out", "m", "--components", "7"])
     for rule in ("auto", "cv", "bic", "40"):
         parsed = build_parser().parse_args(["fit", "d.npz", "--out", "m", "--components", rule])
@@ -125,7 +143,7 @@ def test_fit_chooses_k_by_success_by_default(trained, tmp_path, capsys) -> None:
     model = graspgmm.GmmModel.load(out)
     md = model.metadata
     assert md["k_rule"] == "success"
-    ks = [*range(2, 15, SUCCESS_K_STEP), 14]  # the success rule's coarser default step
+    ks = [*range(2, 15, DEFAULT_SUCCESS_K_STEP), 14]  # the success rule's coarser default step
     assert md["k_sweep"]["ks"] == ks and md["k_success"]["ks"] == ks
     assert md["k_success"]["seed"] == SUCCESS_SEED and md["k_success"]["queries"] == 8
     assert md["k_success"]["k_likelihood"] >= 2
@@ -274,8 +292,6 @@ def test_components_whose_planned_grasps_fail_are_pruned(trained) -> None:
     assert len(rec["rounds"]) == 1 and rec["rounds"][0]["dropped"] == []
     np.testing.assert_array_equal(same.means, model.means)
     assert prune_by_landing(model, data, queries=0)[0].n_components == 6
-    # The CLI's default is the library's (the CLI does not import it to build --help).
-    assert LANDING_QUERIES == DEFAULT_LANDING_QUERIES
 
 
 def test_bad_inputs_to_the_landing_pruning(trained) -> None:

@@ -14,6 +14,8 @@ from graspgmm.objects import GraspObject
 
 #: Object mass (kg) of the lift test.
 DEFAULT_LIFT_MASS = 0.3
+#: Placement penetration (m) beyond which a grasp counts as colliding.
+DEFAULT_MAX_PENETRATION = 1e-3
 
 
 @dataclass(frozen=True)

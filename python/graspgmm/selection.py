@@ -11,13 +11,13 @@ import graspgmm
 from graspgmm.evaluation.evaluate import (
     PLANNED_OPTIONS,
     EvaluationError,
-    _check_run_options,
-    _load_inputs,
-    _planned_runs,
+    check_run_options,
+    load_inputs,
+    planned_runs,
     planned_success,
 )
-from graspgmm.scenario import ExecutorSpec
-from graspgmm.sim.judge import _COL, DEFAULT_MAX_PENETRATION, _success, execute_all
+from graspgmm.scenario import DEFAULT_MAX_PENETRATION, ExecutorSpec
+from graspgmm.sim.judge import _COL, _success, execute_all
 
 __all__ = [
     "LIFT_SEED",
@@ -30,6 +30,19 @@ __all__ = [
 #: Seed offset of the queries that choose K by success (``graspgmm fit``, ``graspgmm table``):
 #: K is never chosen on the final evaluation's queries (seed 0 by default).
 SUCCESS_SEED = 7919
+#: Held-out queries per K of the success rule.
+DEFAULT_SUCCESS_QUERIES = 300
+#: The success rule's K sweep. Small K never win on success and their failed grasps are the
+#: slowest to execute; thin parts (the ashtray, the airplane) want 100 or more components.
+DEFAULT_SUCCESS_K_RANGE = (10, 160)
+DEFAULT_SUCCESS_K_STEP = 10
+#: Queries of the lift pruning per hand: the iCub's lift test is 3-4 times slower.
+DEFAULT_LIFT_PRUNE_QUERIES = {"barrett": 600, "icub": 200}
+
+
+def lift_prune_queries_for(hand) -> int:
+    """The lift pruning's default queries for ``hand`` (0, off, for a hand without one)."""
+    return DEFAULT_LIFT_PRUNE_QUERIES.get(str(hand), 0)
 
 
 def component_mean_grasps(model) -> tuple[np.ndarray, np.ndarray]:
@@ -89,7 +102,7 @@ def validate_components(
     ks = fits.ks.tolist() if ks is None else [int(k) for k in ks]
     fit_result.component_masks.clear()
     models = [fit_result.model_for(k) for k in ks]
-    _, _, ds, _ = _load_inputs(None, dataset_path, models[0])
+    _, _, ds, _ = load_inputs(None, dataset_path, models[0])
     grasps = [component_mean_grasps(m) for m in models]
     poses = np.concatenate([g[0] for g in grasps])
     outputs = np.concatenate([g[1] for g in grasps])
@@ -154,7 +167,7 @@ def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, flo
     opts = {k: sig[k].default for k in PLANNED_OPTIONS}
     opts.update(seed=SUCCESS_SEED, progress=False)
     opts.update(kwargs)
-    queries, workers = _check_run_options(
+    queries, workers = check_run_options(
         opts["queries"], opts["workers"], opts["seed"], opts["sigma"], opts["max_penetration"]
     )
     opts.update(queries=queries, workers=workers)
@@ -170,8 +183,8 @@ def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, flo
     else:
         fit_result.component_masks.clear()
     models = [fit_result.model_for(k) for k in ks]
-    _, _, ds, ds_path = _load_inputs(None, dataset_path, models[0])
-    runs = _planned_runs(models, ds, ds_path, **opts)
+    _, _, ds, ds_path = load_inputs(None, dataset_path, models[0])
+    runs = planned_runs(models, ds, ds_path, **opts)
     return {k: r["summary"]["success_rate"] for k, r in zip(ks, runs, strict=True)}
 
 

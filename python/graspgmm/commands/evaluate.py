@@ -10,18 +10,13 @@ from pathlib import Path
 
 import numpy as np
 
-from graspgmm.argtypes import nonneg_int, positive_float, positive_int
-from graspgmm.console import stdout_to_stderr
-from graspgmm.evaluation.evaluate import evaluate
-from graspgmm.evaluation.queries import DEFAULT_NOISE_POS, DEFAULT_NOISE_ROT_DEG
-from graspgmm.evaluation.report import _json_clean, _pct, write_report
-from graspgmm.sim.judge import DEFAULT_MAX_PENETRATION
-from graspgmm.sim.lift import DEFAULT_LIFT_MASS
+from graspgmm.argtypes import int_range, nonneg_int, positive_float, positive_int
 
-__all__ = [
-    "add_arguments",
-    "run_cli",
-]
+__all__ = ["HELP", "NEEDS", "add_arguments", "run"]
+
+HELP = "evaluate a grasp model in simulation against the nearest training grasp"
+NEEDS = ("sim", "fit")
+
 
 def _finite_nonneg(text: str) -> float:
     try:
@@ -35,7 +30,8 @@ def _finite_nonneg(text: str) -> float:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``graspgmm evaluate``."""
-    from graspgmm.argtypes import int_range
+    from graspgmm.evaluation.queries import DEFAULT_NOISE_POS, DEFAULT_NOISE_ROT_DEG
+    from graspgmm.scenario import DEFAULT_LIFT_MASS, DEFAULT_MAX_PENETRATION
 
     p.add_argument("model", type=Path, metavar="MODEL", help="model JSON (graspgmm fit)")
     p.add_argument(
@@ -128,13 +124,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
-def run_cli(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """The ``graspgmm evaluate`` handler.
 
     While it runs, file descriptor 1 points at stderr (:func:`stdout_to_stderr`): PyBullet
     prints a banner from C, which would otherwise land in the middle of ``--json`` output. The
     result goes to the original stdout. The report folder is checked before any work.
     """
+    from graspgmm.console import stdout_to_stderr
     from graspgmm.outputs import check_dir
 
     if args.out is not None:
@@ -146,6 +143,9 @@ def run_cli(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> str:
+    from graspgmm.evaluation.evaluate import evaluate
+    from graspgmm.evaluation.report import json_clean, pct, write_report
+
     res = evaluate(
         args.model,
         dataset=args.dataset,
@@ -167,14 +167,14 @@ def _run(args: argparse.Namespace) -> str:
     if args.out is not None:
         write_report(res, args.out, renders=args.renders)
     if args.json:
-        return json.dumps(_json_clean(s))
+        return json.dumps(json_clean(s))
     b = s["baseline"]
     return (
         f"{s['hand']}/{s['object']}, {s['queries']} queries, K = {s['components']}: "
-        f"success {_pct(s['success_rate'])} (force-closure {_pct(s['force_closure_rate'])}"
-        f", collision-free {_pct(s['collision_free_rate'])}, feasible "
-        f"{_pct(s['feasible_rate'])}), robust {_pct(s['robust_success_rate'])}; "
-        f"baseline {_pct(b['success_rate'])}, robust {_pct(b['robust_success_rate'])}; "
+        f"success {pct(s['success_rate'])} (force-closure {pct(s['force_closure_rate'])}"
+        f", collision-free {pct(s['collision_free_rate'])}, feasible "
+        f"{pct(s['feasible_rate'])}), robust {pct(s['robust_success_rate'])}; "
+        f"baseline {pct(b['success_rate'])}, robust {pct(b['robust_success_rate'])}; "
         f"plan {s['plan_time_us']['mean']:.1f} µs, lookup {b['plan_time_us']['mean']:.1f} µs"
         + (f" -> {args.out}" if args.out is not None else "")
     )

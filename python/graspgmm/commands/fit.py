@@ -1,16 +1,22 @@
-"""TODO"""
+"""``graspgmm fit DATA --out MODEL``: a Gaussian mixture grasp model from a dataset.
+
+K comes from the success of planned grasps in the simulator by default
+(:func:`graspgmm.selection.fit_model_by_success`), or from a likelihood rule of the sweep
+(:func:`graspgmm.fitting.em.choose_k`), or is given.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
 
 import graspgmm
-from graspgmm.argtypes import nonneg_int, positive_int
+from graspgmm.argtypes import fraction, nonneg_int, positive_int
 from graspgmm.errors import FittingError
 from graspgmm.fitting.em import (
     DEFAULT_K_RANGE,
@@ -20,14 +26,56 @@ from graspgmm.fitting.em import (
     DEFAULT_REG_COVAR,
     choose_k,
 )
-from graspgmm.fitting.export import _file_sha256, fit_dataset
+from graspgmm.fitting.export import file_sha256, fit_dataset
 from graspgmm.fitting.features import DEFAULT_ENCODING, NEAR_CUT_WARN
 from graspgmm.fitting.plots import plot_slice, plot_sweep
 
-__all__ = [
-    "add_arguments",
-    "run_cli",
-]
+__all__ = ["HELP", "NEEDS", "add_arguments", "fit_from_args", "run"]
+
+HELP = "fit a Gaussian mixture grasp model to a dataset"
+#: Extras: scikit-learn for EM, and the simulator for the geometry export and the success rule.
+NEEDS = ("fit", "sim")
+
+def _epilog() -> str:
+    """The K rules, with the seeds and defaults of :mod:`graspgmm.selection`."""
+    from graspgmm.selection import (
+        DEFAULT_LANDING_MIN_SUCCESS,
+        DEFAULT_LANDING_ROUNDS,
+        DEFAULT_SUCCESS_K_RANGE,
+        DEFAULT_SUCCESS_K_STEP,
+        LANDING_SEED,
+        LIFT_SEED,
+        SUCCESS_SEED,
+    )
+
+    sweeps = (
+    "The success rule sweeps K = {}..{} step {} by default, the others K = {}..{} step {}."
+    ).format(*DEFAULT_SUCCESS_K_RANGE, DEFAULT_SUCCESS_K_STEP, *DEFAULT_K_RANGE, DEFAULT_K_STEP)
+
+    return f"""K rules (--components):
+  success  fit the sweep; execute each component's mean grasp in the simulator and keep
+           the components whose mean succeeds (--keep-all-components: keep them all);
+           then execute every K's planned grasps on --success-queries held-out queries
+           (seed --seed + {SUCCESS_SEED}, never the evaluation's default 0; the geometry check
+           on) and keep the K with the highest success (default: BIC picks far too few
+           components for grasp data); then the planner threshold sigma in 1, 0.5, 0.2,
+           0.1 by the same queries at that K, stored in the model (metadata planner_sigma,
+           the planner's default); then --landing-queries more held-out queries (seed
+           --seed + {LANDING_SEED} + round) are planned and executed, and the components whose
+           planned grasps succeed less than {DEFAULT_LANDING_MIN_SUCCESS:.0%} of the time are
+           dropped, for up to {DEFAULT_LANDING_ROUNDS} rounds (metadata components_landing); last,
+           --lift-prune-queries more held-out queries (seed --seed + {LIFT_SEED}) are planned,
+           every grasp is lift-tested, and the components whose grasps hold less often than
+           --lift-min-hold are dropped, for up to --lift-rounds rounds of fresh queries
+           (metadata components_lift)
+  auto     largest K whose CV held-out log-likelihood is within one standard error of
+           the best (no simulation)
+  cv       K of the best CV held-out log-likelihood
+  bic      BIC's argmin (the paper's rule)
+  K        this many components, no sweep
+{sweeps}
+Runs are reproducible: the same data, options and --seed give the same model file."""
+
 
 def _k_range(text: str) -> tuple[int, int]:
     parts = text.split(":")
@@ -42,27 +90,39 @@ def _k_range(text: str) -> tuple[int, int]:
     return lo, hi
 
 
+def _per_hand(values: dict, default) -> str:
+    """``"0.75 for the iCub, 0.5 for the other hands"`` from a per-hand table."""
+    parts = [f"{v:g} for the {'iCub' if h == 'icub' else h}" for h, v in values.items()]
+    return ", ".join([*parts, f"{default:g} for the other hands"])
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The ``graspgmm fit`` options."""
+    from graspgmm.selection import (
+        DEFAULT_LANDING_MIN_SUCCESS,
+        DEFAULT_LANDING_QUERIES,
+        DEFAULT_LIFT_MIN_HOLD,
+        DEFAULT_LIFT_PRUNE_QUERIES,
+        DEFAULT_LIFT_ROUNDS,
+        DEFAULT_SUCCESS_K_RANGE,
+        DEFAULT_SUCCESS_K_STEP,
+        DEFAULT_SUCCESS_QUERIES,
+        LIFT_MIN_HOLD_BY_HAND,
+        LIFT_ROUNDS_BY_HAND,
+    )
+
     p.description = textwrap.fill(
         "Fit a Gaussian mixture to a grasp dataset (paper, sec. III.B): object-frame poses, "
         "orientations encoded as the planner encodes them, joints; normalized to zero mean and "
-        "unit variance; EM with k-means initialization and restarts. K comes from a sweep with "
-        "BIC and 5-fold cross-validation. Writes the model JSON the planner loads "
-        "(docs/model-format.md) and, with --plots, the BIC/CV curves (k_sweep.png) and a 2-D "
-        "slice of the model (slice_xy.png).",
+        "unit variance; EM with k-means initialization and restarts. K comes from the success "
+        "of planned grasps in the simulator, or from a sweep with BIC and 5-fold "
+        "cross-validation. Writes the model JSON the planner loads (docs/model-format.md) "
+        "and, with --plots, the BIC/CV curves (k_sweep.png) and a 2-D slice of the model "
+        "(slice_xy.png).",
         width=78,
     )
     p.formatter_class = argparse.RawDescriptionHelpFormatter
-    p.epilog = (
-        "K rules (--components):\n"
-        "  auto  largest K whose CV held-out log-likelihood is within one standard error of\n"
-        "        the best (default; BIC picks far too few components for grasp data)\n"
-        "  cv    K of the best CV held-out log-likelihood\n"
-        "  bic   BIC's argmin (the paper's rule)\n"
-        "  K     this many components, no sweep\n"
-        "Runs are reproducible: the same data, options and --seed give the same model file."
-    )
+    p.epilog = _epilog()
     p.add_argument("data", type=Path, metavar="DATA", help="grasp dataset (.npz from generate)")
     p.add_argument(
         "--out",
@@ -73,23 +133,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--components",
-        default="auto",
-        metavar="auto|cv|bic|K",
-        help="how to choose the number of Gaussians (default auto, see below)",
+        default="success",
+        metavar="success|auto|cv|bic|K",
+        help="how to choose the number of Gaussians (default success, see below)",
     )
     p.add_argument(
         "--k-range",
         type=_k_range,
-        default=DEFAULT_K_RANGE,
+        default=None,
         metavar="LO:HI",
-        help=f"inclusive K range of the sweep (default {DEFAULT_K_RANGE[0]}:{DEFAULT_K_RANGE[1]};"
-        " clipped to what the data supports)",
+        help="inclusive K range of the sweep (default {}:{} with the success rule, {}:{} with "
+        "the others; clipped to what the data supports)".format(
+            *DEFAULT_SUCCESS_K_RANGE, *DEFAULT_K_RANGE
+        ),
     )
     p.add_argument(
         "--k-step",
         type=positive_int,
-        default=DEFAULT_K_STEP,
-        help="K step of the sweep (default 5)",
+        default=None,
+        help=f"K step of the sweep (default {DEFAULT_SUCCESS_K_STEP} with the success rule, "
+        f"{DEFAULT_K_STEP} with the others)",
     )
     p.add_argument(
         "--encoding",
@@ -123,7 +186,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--workers",
         type=positive_int,
         default=1,
-        help="processes for the sweep (default 1); the model does not depend on it",
+        help="processes for the sweep and the success rule's executions (default 1); the "
+        "model does not depend on it",
     )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.add_argument(
@@ -132,6 +196,111 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="leave out the hand and object collision geometry the model carries by default "
         "(docs/geometry-format.md)",
     )
+    p.add_argument(
+        "--success-queries",
+        type=positive_int,
+        default=DEFAULT_SUCCESS_QUERIES,
+        metavar="N",
+        help=f"success rule: held-out queries evaluated per K (default {DEFAULT_SUCCESS_QUERIES})",
+    )
+    p.add_argument(
+        "--landing-queries",
+        type=nonneg_int,
+        default=DEFAULT_LANDING_QUERIES,
+        metavar="N",
+        help="success rule: after K and sigma, plan N more held-out queries per round and "
+        "drop the components whose planned grasps succeed less than "
+        f"{100 * DEFAULT_LANDING_MIN_SUCCESS:.0f}%% of the time (default {DEFAULT_LANDING_QUERIES}; "
+        "0: off)",
+    )
+    p.add_argument(
+        "--lift-prune-queries",
+        type=nonneg_int,
+        default=None,
+        metavar="N",
+        help="success rule: last, plan N more held-out queries, run the lift test on every "
+        "planned grasp and drop the components whose grasps hold less often than "
+        f"--lift-min-hold (default: {_per_hand(DEFAULT_LIFT_PRUNE_QUERIES, 0)}; 0: off; a "
+        "lift test costs about 20 executions)",
+    )
+    p.add_argument(
+        "--lift-min-hold",
+        type=fraction,
+        default=None,
+        metavar="F",
+        help="success rule: the share of a component's planned grasps that must hold in the "
+        f"lift pruning (default: {_per_hand(LIFT_MIN_HOLD_BY_HAND, DEFAULT_LIFT_MIN_HOLD)})",
+    )
+    p.add_argument(
+        "--lift-rounds",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="success rule: the lift pruning's most rounds, each on --lift-prune-queries "
+        "fresh queries and run only while the previous one dropped components (default: "
+        f"{_per_hand(LIFT_ROUNDS_BY_HAND, DEFAULT_LIFT_ROUNDS)})",
+    )
+    p.add_argument(
+        "--min-quality-quantile",
+        type=float,
+        default=0.0,
+        metavar="F",
+        help="fit only the grasps whose epsilon is at least its F quantile (e.g. 0.25 drops "
+        "the weakest quarter, which seldom survives the lift test); the kept grasps are "
+        "written next to the model as OUT.train.npz, the training set `graspgmm evaluate` "
+        "finds (default 0: every grasp)",
+    )
+    p.add_argument(
+        "--keep-all-components",
+        action="store_true",
+        help="success rule: keep the components whose mean grasp fails in the simulator "
+        "(the paper's mixture; by default they are dropped)",
+    )
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """The paths ``graspgmm fit`` writes, checked before it reads the data: the model file,
+    ``OUT.train.npz`` with ``--min-quality-quantile``, the ``--plots`` folder."""
+    from graspgmm.outputs import check_dir, check_file
+
+    check_file(args.out, "model file")
+    if args.min_quality_quantile:
+        check_file(Path(args.out).with_suffix(".train.npz"), "training set")
+    if args.plots is not None:
+        check_dir(args.plots, "plots folder")
+
+
+def run(args: argparse.Namespace) -> int:
+    """The ``graspgmm fit`` handler; bad input raises a ValueError the CLI prints (exit 2)."""
+    from graspgmm.selection import DEFAULT_SUCCESS_K_RANGE, DEFAULT_SUCCESS_K_STEP
+
+    _check_outputs(args)
+    success = args.components == "success"
+    if args.min_quality_quantile:
+        args.data = _quality_filtered(args.data, args.out, args.min_quality_quantile)
+    if args.k_range is None:
+        args.k_range = DEFAULT_SUCCESS_K_RANGE if success else DEFAULT_K_RANGE
+    if args.k_step is None:
+        args.k_step = DEFAULT_SUCCESS_K_STEP if success else DEFAULT_K_STEP
+    if success:
+        return _fit_by_success(args)
+    return _fit_by_rule(args)
+
+
+def _quality_filtered(data: Path, out: Path, quantile: float) -> Path:
+    """The grasps of ``data`` above the epsilon ``quantile``, saved as ``OUT.train.npz``."""
+    from graspgmm.dataset import GraspDataset
+
+    kept = GraspDataset.load(data).above_quality_quantile(quantile)
+    path = Path(out).with_suffix(".train.npz")
+    kept.save(path)
+    qf = kept.metadata["quality_filter"]
+    print(
+        f"kept {qf['kept']} of {qf['of']} grasps (epsilon >= {qf['min_epsilon']:.4g}, the "
+        f"{quantile:g} quantile) -> {path}",
+        file=sys.stderr,
+    )
+    return path
 
 
 def fit_from_args(args: argparse.Namespace, components: str | None = None):
@@ -160,7 +329,7 @@ def fit_from_args(args: argparse.Namespace, components: str | None = None):
         reg_covar=args.reg_covar,
         workers=args.workers,
         progress=not args.no_progress,
-        dataset_sha256=_file_sha256(args.data),
+        dataset_sha256=file_sha256(args.data),
     )
     # After the fit, so that bad options fail before any mesh work.
     if not getattr(args, "no_geometry", False):
@@ -176,10 +345,86 @@ def fit_from_args(args: argparse.Namespace, components: str | None = None):
     return ds, result
 
 
-def run_cli(args: argparse.Namespace) -> int:
-    """The ``graspgmm fit`` handler; bad input raises a ValueError the CLI prints (exit 2).
+def _fit_by_success(args: argparse.Namespace) -> int:
+    """K by the success of planned grasps in the simulator (:mod:`graspgmm.selection`): each
+    K's model is measured on the same held-out queries, the planner's nominal grasps only."""
+    from graspgmm.console import stdout_to_stderr
+    from graspgmm.selection import SUCCESS_SEED, fit_model_by_success, lift_prune_queries_for
 
-    ``graspgmm.cli`` has checked the output paths before calling it."""
+    t0 = time.perf_counter()
+    ds, result = fit_from_args(args, components="auto")
+    t_sweep = time.perf_counter() - t0
+    lift_prune = args.lift_prune_queries
+    if lift_prune is None:
+        lift_prune = lift_prune_queries_for(ds.metadata.get("hand"))
+    # Another seed than `graspgmm evaluate`'s default (0), so that K is not chosen on its
+    # queries.
+    seed = args.seed + SUCCESS_SEED
+    with stdout_to_stderr():
+        k, scores, model = fit_model_by_success(
+            result,
+            args.data,
+            queries=args.success_queries,
+            seed=seed,
+            workers=args.workers,
+            progress=not args.no_progress,
+            validate=not args.keep_all_components,
+            landing_queries=0 if args.keep_all_components else args.landing_queries,
+            lift_queries=0 if args.keep_all_components else lift_prune,
+            lift_min_hold=args.lift_min_hold,
+            lift_rounds=args.lift_rounds,
+        )
+    t_success = time.perf_counter() - t0 - t_sweep
+    model.save(args.out)
+    masks = result.component_masks
+    print("K  success  kept")
+    for kk in sorted(scores):
+        kept = int(masks[kk].sum()) if kk in masks else kk
+        print(f"{kk:<3}{scores[kk]:8.1%}{kept:6d}{'  <-' if kk == k else ''}")
+    ss = model.metadata.get("sigma_success")
+    if ss:
+        print("sigma  success")
+        # The first choice; the prunings may have changed it (sigma_pruned, below).
+        best = model.metadata.get("sigma_pruned", {}).get("from", model.metadata["planner_sigma"])
+        for sg, sc in zip(ss["sigmas"], ss["success"], strict=True):
+            print(f"  {sg:<5g}{sc:7.1%}{'  <-' if sg == best else ''}")
+    landing = model.metadata.get("components_landing")
+    if landing:
+        print("landing  components  success  dropped")
+        for i, rd in enumerate(landing["rounds"]):
+            print(f"  {i:<7d}{rd['components']:<12d}{rd['success']:7.1%}  {len(rd['dropped'])}")
+    lifted = model.metadata.get("components_lift")
+    if lifted:
+        print("lift     components  success  lift  dropped")
+        for i, rd in enumerate(lifted["rounds"]):
+            print(
+                f"  {i:<7d}{rd['components']:<12d}{rd['success']:7.1%}{rd['lift']:6.0%}  "
+                f"{len(rd['dropped'])}"
+            )
+    again = model.metadata.get("sigma_pruned")
+    if again:
+        print(f"sigma again on the {again['components']} components left  success")
+        for sg, sc in zip(again["sigmas"], again["success"], strict=True):
+            print(f"  {sg:<5g}{sc:7.1%}{'  <-' if sg == again['planner_sigma'] else ''}")
+    print(
+        f"K = {k} (success on {args.success_queries} queries, seed {seed}; auto would pick "
+        f"{result.k}) on {len(ds)} grasps, {args.encoding}: sweep {t_sweep:.0f} s, success "
+        f"{t_success:.0f} s -> {args.out}"
+    )
+    if args.plots is not None:
+        from graspgmm.outputs import make_dir
+
+        make_dir(args.plots)
+        written = [plot_sweep(result.sweep, Path(args.plots) / "k_sweep.png", k)]
+        written.append(
+            plot_slice(model, result.features, Path(args.plots) / "slice_xy.png", seed=args.seed)
+        )
+        print("plots: " + ", ".join(str(w) for w in written))
+    return 0
+
+
+def _fit_by_rule(args: argparse.Namespace) -> int:
+    """A likelihood rule of the sweep, or a given K: no simulation."""
     from graspgmm.outputs import make_dir
 
     ds, result = fit_from_args(args)

@@ -22,17 +22,15 @@ from graspgmm.evaluation.queries import (
     perturb_hand_poses,
     sample_queries,
 )
-from graspgmm.evaluation.stats import _interval, _rate, timing_stats
-from graspgmm.scenario import ExecutorSpec
+from graspgmm.evaluation.stats import rate_interval_of, mean_rate, timing_stats
+from graspgmm.scenario import DEFAULT_LIFT_MASS, DEFAULT_MAX_PENETRATION, ExecutorSpec
 from graspgmm.sim.judge import (
     _COL,
-    DEFAULT_MAX_PENETRATION,
     EXEC_FIELDS,
     Executor,
     _success,
     execute_all,
 )
-from graspgmm.sim.lift import DEFAULT_LIFT_MASS
 
 __all__ = [
     "EvaluationError",
@@ -105,7 +103,7 @@ def _check_positive_int(name: str, v) -> int:
     return int(v)
 
 
-def _check_run_options(queries, workers, seed, sigma, max_penetration) -> tuple[int, int]:
+def check_run_options(queries, workers, seed, sigma, max_penetration) -> tuple[int, int]:
     """Validate the options every evaluation shares; returns ``(queries, workers)``."""
     queries = _check_positive_int("queries", queries)
     workers = _check_positive_int("workers", workers)
@@ -118,7 +116,7 @@ def _check_run_options(queries, workers, seed, sigma, max_penetration) -> tuple[
     return queries, workers
 
 
-def _load_inputs(model_path, dataset, model) -> tuple:
+def load_inputs(model_path, dataset, model) -> tuple:
     """The model (loaded unless given), its metadata, its training set and the set's path.
 
     Raises
@@ -157,7 +155,7 @@ def _load_inputs(model_path, dataset, model) -> tuple:
     return model, meta, ds, ds_path
 
 
-def _with_geometry(models: list, metadata: dict, check_geometry: bool) -> list:
+def with_geometry(models: list, metadata: dict, check_geometry: bool) -> list:
     """``models``, each with a geometry section when the check is on (from the dataset's hand
     and object, built once, for the models that have none)."""
     if not check_geometry or all(m.geometry is not None for m in models):
@@ -174,7 +172,7 @@ def _with_geometry(models: list, metadata: dict, check_geometry: bool) -> list:
         ) from None
 
 
-def _make_planner(
+def make_planner(
     model, sigma, check_geometry, max_attempts, max_penetration, backoff_steps
 ) -> graspgmm.Planner:
     """The planner of an evaluation (validates the fallback options)."""
@@ -248,20 +246,20 @@ def _plan_summary(
         "encoding": model.orientation_encoding,
         "sigma": float(planner.sigma),
         "seed": int(opts["seed"]),
-        "success_rate": _rate(ok),
-        "force_closure_rate": _rate(plan_nom[:, _COL["force_closure"]] > 0),
-        "collision_free_rate": _rate(plan_nom[:, _COL["collision_free"]] > 0),
-        "feasible_rate": _rate(plan_nom[:, _COL["feasible"]] > 0),
-        "projected_rate": _rate(np.asarray(batch.projected)),
+        "success_rate": mean_rate(ok),
+        "force_closure_rate": mean_rate(plan_nom[:, _COL["force_closure"]] > 0),
+        "collision_free_rate": mean_rate(plan_nom[:, _COL["collision_free"]] > 0),
+        "feasible_rate": mean_rate(plan_nom[:, _COL["feasible"]] > 0),
+        "projected_rate": mean_rate(np.asarray(batch.projected)),
         "quality_train_mean": float(np.mean(ds.epsilon)),
         "quality_result_mean": float(np.mean(plan_nom[ok, _COL["epsilon"]])) if ok.any() else None,
         "check_geometry": bool(planner.checks_geometry),
         "max_attempts": int(opts["max_attempts"]),
         "backoff_steps": int(opts["backoff_steps"]),
-        "planner_collision_free_rate": _rate(np.asarray(batch.collision_free))
+        "planner_collision_free_rate": mean_rate(np.asarray(batch.collision_free))
         if batch.checked
         else None,
-        "fallback_rate": _rate(np.asarray(batch.attempts) > 1) if batch.checked else None,
+        "fallback_rate": mean_rate(np.asarray(batch.attempts) > 1) if batch.checked else None,
         "max_penetration_m": float(opts["max_penetration"]),
         "query_distance_m": [float(opts["min_distance"]), float(opts["max_distance"])],
         "dataset": str(ds_path),
@@ -345,11 +343,11 @@ def evaluate(
         ``summary`` (the JSON fields), ``per_query`` (dict of arrays, shape (queries, ...)),
         ``spec`` (:class:`ExecutorSpec`) and ``renders`` data.
     """
-    queries, workers = _check_run_options(queries, workers, seed, sigma, max_penetration)
-    model, meta, ds, ds_path = _load_inputs(model_path, dataset, model)
+    queries, workers = check_run_options(queries, workers, seed, sigma, max_penetration)
+    model, meta, ds, ds_path = load_inputs(model_path, dataset, model)
     noise = object_noise(queries, seed, noise_pos, noise_rot_deg)
-    (model,) = _with_geometry([model], ds.metadata, check_geometry)
-    planner = _make_planner(
+    (model,) = with_geometry([model], ds.metadata, check_geometry)
+    planner = make_planner(
         model, sigma, check_geometry, max_attempts, max_penetration, backoff_steps
     )
     if isinstance(lift_queries, bool) or not isinstance(lift_queries, int | np.integer):
@@ -414,7 +412,7 @@ def evaluate(
     plan_nom, plan_rob, base_rob = rows[:n], rows[n : 2 * n], rows[2 * n : 3 * n]
     base_nom = rows[3 * n :][inv]
     col = _COL
-    success, rate = _success, _rate
+    success, rate = _success, mean_rate
 
     ps = _plan_summary(
         model,
@@ -438,9 +436,9 @@ def evaluate(
     pkey = (str(meta.get("hand")), str(meta.get("object")))
     summary = {
         **{k: ps[k] for k in _HEAD_FIELDS},
-        "success_rate_ci95": _interval(success(plan_nom)),
+        "success_rate_ci95": rate_interval_of(success(plan_nom)),
         "lift_rate": rate(plan_nom[:n_lift, col["lift"]] > 0) if n_lift else None,
-        "lift_rate_ci95": _interval(plan_nom[:n_lift, col["lift"]] > 0),
+        "lift_rate_ci95": rate_interval_of(plan_nom[:n_lift, col["lift"]] > 0),
         "lift_queries": n_lift,
         "lift_mass_kg": float(lift_mass),
         "quality_train_mean": ps["quality_train_mean"],
@@ -472,7 +470,7 @@ def evaluate(
             if success(base_nom).any()
             else None,
             "lift_rate": rate(base_nom[:n_lift, col["lift"]] > 0) if n_lift else None,
-            "lift_rate_ci95": _interval(base_nom[:n_lift, col["lift"]] > 0),
+            "lift_rate_ci95": rate_interval_of(base_nom[:n_lift, col["lift"]] > 0),
             "plan_time_us": timing_stats(look_ns),
             "hand_motion": {
                 "position_median_m": float(np.median(bm_p)),
@@ -593,9 +591,9 @@ def planned_success(
     EvaluationError
         Bad options or files, as :func:`evaluate`.
     """
-    queries, workers = _check_run_options(queries, workers, seed, sigma, max_penetration)
-    model, _, ds, ds_path = _load_inputs(model_path, dataset, model)
-    return _planned_runs(
+    queries, workers = check_run_options(queries, workers, seed, sigma, max_penetration)
+    model, _, ds, ds_path = load_inputs(model_path, dataset, model)
+    return planned_runs(
         [model],
         ds,
         ds_path,
@@ -614,7 +612,7 @@ def planned_success(
     )[0]
 
 
-def _planned_runs(
+def planned_runs(
     models: list, ds, ds_path: Path, *, queries: int, workers: int, progress: bool, **opts
 ) -> list[dict]:
     """:func:`planned_success` of several models of one dataset on the same queries.
@@ -624,9 +622,9 @@ def _planned_runs(
     so each result equals a separate :func:`planned_success` call.
     """
     check, lift = opts["check_geometry"], opts.pop("lift", False)
-    models = _with_geometry(models, ds.metadata, check)
+    models = with_geometry(models, ds.metadata, check)
     planners = [
-        _make_planner(
+        make_planner(
             m,
             opts["sigma"],
             check,
@@ -682,7 +680,7 @@ def _planned_runs(
             queries=queries,
             **opts,
         )
-        summary["lift_rate"] = _rate(plan_nom[:, _COL["lift"]] > 0) if lift else None
+        summary["lift_rate"] = mean_rate(plan_nom[:, _COL["lift"]] > 0) if lift else None
         summary["seconds"] = {
             "queries": t_queries,
             "execution": t_exec / len(models),

@@ -16,11 +16,11 @@ __all__ = [
     "write_report",
 ]
 
-def _json_clean(x):
+def json_clean(x):
     if isinstance(x, dict):
-        return {k: _json_clean(v) for k, v in x.items()}
+        return {k: json_clean(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
-        return [_json_clean(v) for v in x]
+        return [json_clean(v) for v in x]
     if isinstance(x, float) and not np.isfinite(x):
         return None
     return x
@@ -31,7 +31,7 @@ def _ci(ci) -> str:
     return "" if ci is None else f" (95% interval {100 * ci[0]:.1f}–{100 * ci[1]:.1f}%)"
 
 
-def _pct(x) -> str:
+def pct(x) -> str:
     return "–" if x is None else f"{100 * x:.1f}%"
 
 
@@ -60,7 +60,7 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
 
     out = make_dir(check_dir(out_dir, "report folder"))
     s, pq = result["summary"], result["per_query"]
-    written = [write_text(out / "results.json", json.dumps(_json_clean(s), indent=2) + "\n")]
+    written = [write_text(out / "results.json", json.dumps(json_clean(s), indent=2) + "\n")]
 
     n = s["queries"]
     header = ["query", "distance_m", *[f"query_{k}" for k in "x y z qx qy qz qw".split()]]
@@ -117,14 +117,14 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
         "|---|---|---|---|---|---|---|---|",
         f"| {s['hand']}/{s['object']} | {s['training_size']} ({p.get('training_size', '–')}) | "
         f"{q(s['quality_train_mean'])} ({p.get('quality_train_mean', '–')}) | "
-        f"{s['components']} ({p.get('components', '–')}) | {_pct(s['success_rate'])} "
-        f"({_pct(p.get('success_rate'))}) | {q(s['quality_result_mean'])} "
+        f"{s['components']} ({p.get('components', '–')}) | {pct(s['success_rate'])} "
+        f"({pct(p.get('success_rate'))}) | {q(s['quality_result_mean'])} "
         f"({p.get('quality_result_mean', '–')}) | {t['mean']:.1f} "
         f"({p['time_mean_ms'] * 1e3:.0f}) | {t['var']:.1f} "
         f"({p['time_var_ms'] * 1e6:.0f}) |"
         if p
         else f"| {s['hand']}/{s['object']} | {s['training_size']} | {q(s['quality_train_mean'])}"
-        f" | {s['components']} | {_pct(s['success_rate'])} | {q(s['quality_result_mean'])} | "
+        f" | {s['components']} | {pct(s['success_rate'])} | {q(s['quality_result_mean'])} | "
         f"{t['mean']:.1f} | {t['var']:.1f} |",
         "",
         "The paper's times (ms, variance in ms²) are converted to µs and µs². Ours are single "
@@ -140,8 +140,8 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
         (
             f"Geometry check on (issue 7): up to {s['max_attempts']} tries per query, "
             f"{s['backoff_steps']} back-off step(s) per try; the planner judged "
-            f"{_pct(s['planner_collision_free_rate'])} of its placements collision-free and fell "
-            f"back on {_pct(s['fallback_rate'])} of the queries."
+            f"{pct(s['planner_collision_free_rate'])} of its placements collision-free and fell "
+            f"back on {pct(s['fallback_rate'])} of the queries."
             if s.get("check_geometry")
             else "Geometry check off: the paper's open-loop plan."
         ),
@@ -150,18 +150,18 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
         "",
         "| | GMM planner | nearest training grasp |",
         "|---|---|---|",
-        f"| success (all three criteria) | {_pct(s['success_rate'])} | {_pct(b['success_rate'])} |",
-        f"| force-closure | {_pct(s['force_closure_rate'])} | {_pct(b['force_closure_rate'])} |",
+        f"| success (all three criteria) | {pct(s['success_rate'])} | {pct(b['success_rate'])} |",
+        f"| force-closure | {pct(s['force_closure_rate'])} | {pct(b['force_closure_rate'])} |",
         f"| collision-free (≤ {s['max_penetration_m'] * 1e3:g} mm) | "
-        f"{_pct(s['collision_free_rate'])} | {_pct(b['collision_free_rate'])} |",
-        f"| feasible | {_pct(s['feasible_rate'])} | {_pct(b['feasible_rate'])} |",
+        f"{pct(s['collision_free_rate'])} | {pct(b['collision_free_rate'])} |",
+        f"| feasible | {pct(s['feasible_rate'])} | {pct(b['feasible_rate'])} |",
         f"| robust success (object noise {s['noise']['position_sigma_m'] * 1e3:g} mm, "
-        f"{s['noise']['rotation_sigma_deg']:g}°) | {_pct(s['robust_success_rate'])} | "
-        f"{_pct(b['robust_success_rate'])} |",
-        f"| robust force-closure | {_pct(s['robust_force_closure_rate'])} | "
-        f"{_pct(b['robust_force_closure_rate'])} |",
-        f"| robust collision-free | {_pct(s['robust_collision_free_rate'])} | "
-        f"{_pct(b['robust_collision_free_rate'])} |",
+        f"{s['noise']['rotation_sigma_deg']:g}°) | {pct(s['robust_success_rate'])} | "
+        f"{pct(b['robust_success_rate'])} |",
+        f"| robust force-closure | {pct(s['robust_force_closure_rate'])} | "
+        f"{pct(b['robust_force_closure_rate'])} |",
+        f"| robust collision-free | {pct(s['robust_collision_free_rate'])} | "
+        f"{pct(b['robust_collision_free_rate'])} |",
         f"| mean epsilon of successes | {q(s['quality_result_mean'])} | "
         f"{q(b['quality_result_mean'])} |",
         f"| time mean / p50 / p99 / max (µs) | {t['mean']:.1f} / {t['p50']:.1f} / "
@@ -173,12 +173,12 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
         f"{b['hand_motion']['position_median_m'] * 100:.1f}, "
         f"{b['hand_motion']['angle_median_deg']:.0f} |",
         "",
-        f"Queries projected by the planner: {_pct(s['projected_rate'])}. The baseline picked "
+        f"Queries projected by the planner: {pct(s['projected_rate'])}. The baseline picked "
         f"{b['distinct_grasps']} distinct training grasps. "
         + (
             f"Lift test ({s['lift_queries']} queries, {s['lift_mass_kg']:g} kg, gravity along "
-            f"±x, ±y, ±z for 1 s each, < 2 cm and < 10°): planner {_pct(s['lift_rate'])}"
-            f"{_ci(s.get('lift_rate_ci95'))}, baseline {_pct(b['lift_rate'])}"
+            f"±x, ±y, ±z for 1 s each, < 2 cm and < 10°): planner {pct(s['lift_rate'])}"
+            f"{_ci(s.get('lift_rate_ci95'))}, baseline {pct(b['lift_rate'])}"
             f"{_ci(b.get('lift_rate_ci95'))}."
             if s["lift_queries"]
             else "Lift test: not run (--lift-queries 0)."

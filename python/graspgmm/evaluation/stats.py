@@ -24,7 +24,7 @@ def timing_stats(ns: np.ndarray) -> dict:
     }
 
 
-def _rate(x: np.ndarray) -> float:
+def mean_rate(x: np.ndarray) -> float:
     return float(np.mean(x))
 
 
@@ -55,7 +55,7 @@ def rate_interval(successes: int, trials: int, confidence: float = 0.95) -> list
     return [float(ci.low), float(ci.high)]
 
 
-def _interval(x: np.ndarray) -> list[float] | None:
+def rate_interval_of(x: np.ndarray) -> list[float] | None:
     """:func:`rate_interval` of a boolean array (its True entries are the successes)."""
     return rate_interval(int(np.count_nonzero(x)), len(x))
 

@@ -180,7 +180,7 @@ class FitResult:
         return to_model(gmm, self.normalization, n_query, self.encoding, md, self.geometry)
 
 
-def _file_sha256(path: Path) -> str:
+def file_sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):

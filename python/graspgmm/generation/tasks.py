@@ -6,7 +6,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from graspgmm import quality
 from graspgmm.generation.runner import DEFAULT_CHUNK
 
 __all__ = ["HANDS", "ICUB_CHUNK", "GenerationSpec", "build_task", "chunk_size"]
@@ -81,6 +80,7 @@ def build_task(spec: GenerationSpec, candidates: int):
             kw["stall_checks"] = tuple(spec.stall_checks)
         return ICubOptimizationTask(spec.object, mass=spec.mass, settings=NlpSettings(**kw))
     if spec.hand == "barrett":
+        from graspgmm import quality
         from graspgmm.generation.lattice import LatticeTask
 
         return LatticeTask(
