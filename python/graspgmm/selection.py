@@ -265,10 +265,8 @@ def choose_k_and_sigma(
     at σ = 1 (``scores``, from :func:`success_scores`), then the pair with the highest success.
 
     K alone is scored at σ = 1, and a smaller σ helps models of many components more than
-    models of few: on the built-in airplane (17 Dec) K = 10 (3 components kept) scored best at
-    σ = 1 (87.5% against 83% at K = 100 and 140), reached only 94% at σ = 0.5, and the planner
-    then leaned on the geometry check's fallback for 60% of its queries. Ties keep the better
-    K at σ = 1. The winner's σ is the model's (``planner_sigma``, ``sigma_success``); metadata
+    models of few, so the best K at σ = 1 need not be the best pair. Ties keep the better K at
+    σ = 1. The winner's σ is the model's (``planner_sigma``, ``sigma_success``); metadata
     ``k_sigma``: the K tried and their σ scores.
 
     Returns
@@ -414,11 +412,9 @@ def rechoose_sigma(model, dataset_path, sigmas=SIGMA_GRID, **kwargs) -> tuple:
     σ is chosen on the validated mixture (:func:`choose_k_and_sigma`), before
     :func:`prune_by_landing` and :func:`prune_by_lift` drop components. With few components
     left, the σ-boundary the planner projects onto can lie where every component's grasp
-    collides, and the geometry check then has nothing to fall back on: on the iCub cuboid
-    (17 Dec, 500 starts) the lift pruning left 2 of 4 components, and success at the chosen
-    σ = 1 fell from 99.2% to 91.2%, every failure a collision; at σ = 0.5 the same 2
-    components scored 100% on 200 queries. Keeping σ on ties leaves a model the prunings
-    barely changed as it was.
+    collides, and the geometry check then has nothing to fall back on; σ is therefore scored
+    again on what the prunings left. Keeping σ on ties leaves a model the prunings barely
+    changed as it was.
 
     Parameters
     ----------
@@ -486,11 +482,9 @@ LIFT_SEED = 1299709
 DEFAULT_LIFT_MIN_HOLD = 0.5
 DEFAULT_LIFT_ROUNDS = 1
 #: The lift pruning's rounds per hand where they differ from :data:`DEFAULT_LIFT_ROUNDS`. On
-#: the 1,500-start iCub cylinder (17 Dec) one round of 200 queries dropped 4 of 20 components
-#: and kept one whose planned grasps then held 7 of 15 times in the evaluation's lift test (8
-#: of its 10 failures, lift 87%); a second round of 200 fresh queries dropped exactly that
-#: one, and lift rose to 95% with success unchanged at 99.6% (docs/results.md). A second
-#: round runs only when the first dropped components.
+#: the iCub one round of 200 queries can keep a component that held too few of its grasps by
+#: chance; a second round of fresh queries drops it (docs/fitting.md). A second round runs
+#: only when the first dropped components.
 LIFT_ROUNDS_BY_HAND = {"icub": 2}
 #: The lift bar per hand where it differs from :data:`DEFAULT_LIFT_MIN_HOLD`. On the 1,500-start
 #: iCub cuboid (judged on the concave mesh, before the convex contact geometry) the bar of 0.5

@@ -1,4 +1,9 @@
-"""TODO"""
+"""Evaluate a model as Table I does: plan for sampled queries, execute the plans and the
+nearest-grasp baseline in the simulator, and summarize success, quality, motion and time.
+
+:func:`evaluate` is the full evaluation; :func:`planned_success` the light path (the planner's
+nominal grasps only, the same code), which :mod:`graspgmm.selection` uses to choose K.
+"""
 
 from __future__ import annotations
 
@@ -330,7 +335,7 @@ def evaluate(
     lift_mass : float
         Object mass (kg) for the lift test.
     check_geometry : bool
-        Plan with the core's geometry check and bounded fallback (issue 7). A model file
+        Plan with the core's geometry check and bounded fallback. A model file
         without a geometry section gets one from its dataset's hand and object
         (:func:`graspgmm.geometry.geometry_for_metadata`). ``False``: the paper's open-loop plan.
     max_attempts, backoff_steps : int

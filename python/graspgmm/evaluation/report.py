@@ -27,7 +27,7 @@ def json_clean(x):
 
 
 def _ci(ci) -> str:
-    """`` (95% interval a–b%)``, or nothing for a missing interval (older results)."""
+    """`` (95% interval a–b%)``, or nothing when there were no trials."""
     return "" if ci is None else f" (95% interval {100 * ci[0]:.1f}–{100 * ci[1]:.1f}%)"
 
 
@@ -138,7 +138,7 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
         ),
         "",
         (
-            f"Geometry check on (issue 7): up to {s['max_attempts']} tries per query, "
+            f"Geometry check on: up to {s['max_attempts']} tries per query, "
             f"{s['backoff_steps']} back-off step(s) per try; the planner judged "
             f"{pct(s['planner_collision_free_rate'])} of its placements collision-free and fell "
             f"back on {pct(s['fallback_rate'])} of the queries."

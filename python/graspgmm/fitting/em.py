@@ -54,9 +54,8 @@ def max_components(n: int, n_folds: int = DEFAULT_N_FOLDS) -> int:
     """The largest K the data supports: :data:`MIN_POINTS_PER_COMPONENT` points per component
     in the smallest cross-validation training fold.
 
-    Not ``n >= n_parameters(K)``: FINDINGS.md measured planned-grasp success still rising at
-    K = 150 on 841 grasps (6,750 parameters), so the classical count would forbid the models
-    that work. Below three points a component is a copy of single grasps whose covariance is the
+    Not ``n >= n_parameters(K)``: planned-grasp success keeps rising at K = 150 on 841 grasps
+    (6,750 parameters), so the classical count would forbid the models that work. Below three points a component is a copy of single grasps whose covariance is the
     regularization alone, and k-means cannot place it meaningfully.
     """
     n_train = n - -(-n // n_folds) if n_folds > 1 else n  # n minus the largest fold
@@ -288,8 +287,7 @@ def choose_k(
         The largest K whose mean CV held-out log-likelihood is within one standard error (over
         folds) of the best mean. Cross-validation rejects the K that over-fit; within the band
         where held-out likelihood cannot distinguish the models, the larger K wins because
-        planned-grasp success kept rising with K well past the likelihood's optimum
-        (FINDINGS.md: 14% at BIC's K = 10, 65% at K = 150 on the ashtray). This is the
+        planned-grasp success keeps rising with K well past the likelihood's optimum. This is the
         usual one-standard-error rule, but leaning to complexity instead of away from it.
     ``"cv"``
         The K of the best mean CV held-out log-likelihood.
@@ -298,7 +296,7 @@ def choose_k(
     ``"scores"``
         The K with the highest external score, ``scores = {K: value}`` over (a subset of) the
         sweep's K — the hook for choosing K by simulated grasp success on held-out queries
-        (issue 6): evaluate :meth:`FitResult.model_for` for each K and pass the success rates.
+        (:mod:`graspgmm.selection`): evaluate :meth:`FitResult.model_for` for each K and pass the success rates.
         Ties go to the smaller K.
 
     Returns

@@ -141,7 +141,7 @@ class FitResult:
     def model_for(self, k: int, rule: str = "sweep") -> graspgmm.GmmModel:
         """The full-data fit of the sweep at K, exported like :attr:`model`.
 
-        The hook for choosing K by grasp success (issue 6): evaluate ``model_for(K)`` for each
+        The hook for choosing K by grasp success (:mod:`graspgmm.selection`): evaluate ``model_for(K)`` for each
         K in ``sweep.ks``, then ``choose_k(sweep, "scores", scores={K: success})``.
         """
         res = self.fits
