@@ -1,15 +1,15 @@
-"""``graspgmm table``: one cheap row end to end, resume, damaged intermediates, docs markers."""
+"""``graspgmm table``: one cheap row end to end, resume, damaged intermediates, the docs it
+writes, old manifests refused."""
 
 from __future__ import annotations
 
 import csv
-import inspect
 import json
 from pathlib import Path
 
 import pytest
 
-from graspgmm import cli, table
+from graspgmm import cli, pipeline, table
 
 ROW = "barrett_cylinder"
 # A tiny run: ~80 training grasps, K from {2, 3} by success on 10 queries, 20 queries.
@@ -59,42 +59,32 @@ def _outputs(out: Path) -> list[Path]:
     ]
 
 
-def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
+def test_table_end_to_end_resume_and_damage(tmp_path, capsys):
     out = tmp_path / "run"
     doc = tmp_path / "results.md"
-    doc.write_text(
-        "# Results\n\nhand-written before\n\n"
-        f"{table.BEGIN_MARKER}\nold table\n{table.END_MARKER}\n\nhand-written after\n"
+    doc.write_text("stale page, replaced whole\n")
+    readme = tmp_path / "README.md"
+    readme.write_text(
+        f"# R\n\nbefore\n\n{table.README_BEGIN}\nold table\n{table.README_END}\n\nafter\n"
     )
-    # Start from an evaluate() without issue 7's check_geometry (whatever the installed one
-    # has): the check-on step must appear later without redoing anything.
-    import graspgmm.evaluation as evaluation
-
-    orig, calls = evaluation.evaluate, []
-    native = "check_geometry" in inspect.signature(orig).parameters
-
-    def without_check(model_path, **kwargs):
-        return orig(model_path, **kwargs, **({"check_geometry": False} if native else {}))
-
-    def with_check(model_path, *, check_geometry=False, **kwargs):
-        calls.append(check_geometry)
-        return orig(model_path, **kwargs, **({"check_geometry": check_geometry} if native else {}))
-
-    monkeypatch.setattr(evaluation, "evaluate", without_check)
     argv = ["table", "--out", str(out), *TINY, "--write-docs", "--docs", str(doc)]
-    assert cli.main([*argv, "--graspit-dir", str(tmp_path / "nowhere")]) == 0
+    argv += ["--readme", str(readme), "--graspit-dir", str(tmp_path / "nowhere")]
+    assert cli.main(argv) == 0
     assert f"{ROW}: success" in capsys.readouterr().out
 
     for p in _outputs(out):
         assert p.is_file(), p
-    for step in ("generate", "fit", "evaluate"):
-        assert (out / "state" / f"{ROW}.{step}.json").is_file()
+    for step in table.STEPS:
+        manifest = json.loads((out / "state" / f"{ROW}.{step}.json").read_text())
+        assert manifest["version"] == table.MANIFEST_VERSION
     summary = json.loads((out / "eval" / f"{ROW}.json").read_text())
+    checked = json.loads((out / "eval" / f"{ROW}.checked.json").read_text())
     assert summary["queries"] == 20 and summary["hand"] == "barrett"
+    assert summary["check_geometry"] is False and checked["check_geometry"] is True
     assert summary["components"] in (1, 2, 3)
     assert summary["core_batch_plan_us"] > 0
     fit = json.loads((out / "state" / f"{ROW}.fit.json").read_text())
-    assert fit["inputs"]["landing_queries"] == 20 and fit["inputs"]["success_rule"] == 5
+    assert fit["inputs"]["landing_queries"] == 20
     model = json.loads((out / "models" / f"{ROW}.json").read_text())
     rounds = model["metadata"]["components_landing"]["rounds"]
     assert fit["fit"]["landing"] == rounds and rounds[0]["components"] >= summary["components"]
@@ -107,7 +97,11 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
         lifted["rounds"][0]["dropped"]
     )
 
+    # The page is the package's template, filled whole from this run.
     md = (out / "results.md").read_text()
+    assert doc.read_text() == md
+    assert md.startswith("# Results: Table I\n") and "stale" not in md
+    assert not any(f"{{{key}}}" in md for key in ("command", "settings", "table", "paper"))
     first, extra = _md_tables(md)[:2]
     assert first[0] == list(table.MD_COLUMNS)
     assert extra[0] == list(table.MD_EXTRA_COLUMNS)
@@ -115,7 +109,16 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
     assert extra[2][0] == ROW and len(extra[2]) == len(table.MD_EXTRA_COLUMNS)
     assert first[2][4] == str(summary["components"])
     assert first[2][5] == f"{100 * summary['success_rate']:.1f}%"
+    assert "–" not in extra[2][1]  # success with the check off / on, both filled
     assert f"graspgmm table --out DIR --rows {ROW} --queries 20 --candidates 200" in md
+
+    # The README's table comes from the same run, between its markers; the rest is kept.
+    text = readme.read_text()
+    assert text.startswith(f"# R\n\nbefore\n\n{table.README_BEGIN}\n")
+    assert text.endswith(f"{table.README_END}\n\nafter\n") and "old table" not in text
+    ((head, _, cells, *_),) = _md_tables(text)
+    assert head[1] == "barrett/cylinder"
+    assert cells == ["graspgmm", f"{100 * checked['success_rate']:.1f}%"]
 
     with open(out / "table.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -125,25 +128,20 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
     assert data["rows"][0]["training_size"] == summary["training_size"]
     assert data["settings"]["queries"] == 20
 
-    text = doc.read_text()
-    assert text.startswith("# Results\n\nhand-written before\n\n" + table.BEGIN_MARKER)
-    assert text.endswith(table.END_MARKER + "\n\nhand-written after\n")
-    assert "old table" not in text and "| " + ROW + " |" in text
-
     # A second run does no work: every step skipped, no output rewritten.
     mtimes = {p: p.stat().st_mtime_ns for p in _outputs(out)}
     opts = _opts(tmp_path / "nowhere")
     res = table.build_table(out, table.resolve_rows(ROW), opts)
-    assert [log.status for log in res[0].logs] == ["skipped"] * 3
+    assert [log.status for log in res[0].logs] == ["skipped"] * 4
     assert {p: p.stat().st_mtime_ns for p in _outputs(out)} == mtimes
     assert res[0].summary["success_rate"] == summary["success_rate"]
 
-    # A damaged model is refitted (deterministically: the same file), so its evaluation stays.
+    # A damaged model is refitted (deterministically: the same file), so its evaluations stay.
     model = out / "models" / f"{ROW}.json"
     good = model.read_bytes()
     model.write_text("{ not json")
     res = table.build_table(out, table.resolve_rows(ROW), opts)
-    assert [log.status for log in res[0].logs] == ["skipped", "redone", "skipped"]
+    assert [log.status for log in res[0].logs] == ["skipped", "redone", "skipped", "skipped"]
     assert "damaged" in res[0].logs[1].note
     assert model.read_bytes() == good
 
@@ -154,26 +152,15 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
     good = data_file.read_bytes()
     data_file.write_bytes(good[:100])
     res = table.build_table(out, table.resolve_rows(ROW), opts)
-    assert [log.status for log in res[0].logs] == ["redone", "skipped", "redone"]
+    assert [log.status for log in res[0].logs] == ["redone", "skipped", "redone", "skipped"]
     assert data_file.read_bytes() == good
     assert res[0].summary["success_rate"] == summary["success_rate"]
 
-    # Other settings: the evaluation alone reruns.
+    # Other settings: the evaluations alone rerun.
     opts.queries = 10
     res = table.build_table(out, table.resolve_rows(ROW), opts)
-    assert [log.status for log in res[0].logs] == ["skipped", "skipped", "redone"]
+    assert [log.status for log in res[0].logs] == ["skipped", "skipped", "redone", "redone"]
     assert res[0].summary["queries"] == 10
-
-    # Once evaluate() takes check_geometry (issue 7), a rerun adds the check-on evaluation
-    # and redoes nothing else.
-    monkeypatch.setattr(evaluation, "evaluate", with_check)
-    res = table.build_table(out, table.resolve_rows(ROW), opts)
-    assert [log.status for log in res[0].logs] == ["skipped"] * 3 + ["ran"]
-    assert calls == [True]
-    assert (out / "eval" / f"{ROW}.checked.json").is_file()
-    table.write_outputs(out, res, opts)
-    extra = _md_tables((out / "results.md").read_text())[1]
-    assert "–" not in extra[2][1]  # success with the check off / on, both filled
 
     # --report-only runs nothing: with other settings the row is reported as not run.
     opts.report_only, opts.queries = True, 11
@@ -183,7 +170,9 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys, monkeypatch):
 
 
 def test_unavailable_rows_are_noted_without_work(tmp_path, monkeypatch):
-    monkeypatch.setattr(table, "_icub_available", lambda: (False, "cyipopt is not installed"))
+    from graspgmm.table import run
+
+    monkeypatch.setattr(run, "icub_available", lambda: (False, "cyipopt is not installed"))
     rows = table.resolve_rows("icub_cylinder,graspit_shoe")
     res = table.build_table(tmp_path, rows, _opts(tmp_path / "missing"))
     assert [r.summary for r in res] == [None, None]
@@ -197,22 +186,18 @@ def test_unavailable_rows_are_noted_without_work(tmp_path, monkeypatch):
 
 
 def test_the_lift_column_carries_the_interval_of_the_checked_rate(tmp_path):
-    # An evaluation written before summaries had lift_rate_ci95: the table recomputes it from
-    # the rate and its queries (89 of 100: Wilson 81.4-93.7%).
-    from graspgmm.evaluation.stats import rate_interval
-
     (row,) = table.resolve_rows("icub_cylinder")
     res = table.RowResult(
         row,
         summary={"lift_rate": 0.92, "lift_queries": 100, "queries": 3000},
-        checked={"lift_rate": 0.89, "lift_queries": 100},
+        checked={"lift_rate": 0.89, "lift_queries": 100, "lift_rate_ci95": [0.814, 0.937]},
     )
     (rec,) = table.table_records([res])
-    assert [rec["lift_rate_checked_ci95_low"], rec["lift_rate_checked_ci95_high"]] == (
-        rate_interval(89, 100)
-    )
-    md = table.render_markdown([res], _opts(tmp_path), check_supported=True)
-    extra = _md_tables(md)[1]
+    assert [rec["lift_rate_checked_ci95_low"], rec["lift_rate_checked_ci95_high"]] == [
+        0.814,
+        0.937,
+    ]
+    extra = _md_tables(table.render_tables([res], _opts(tmp_path)))[1]
     col = list(table.MD_EXTRA_COLUMNS).index("lift rate, off / on (95% interval of on)")
     assert extra[2][col] == "92.0% / 89.0% (81–94%)"
     (none,) = table.table_records([table.RowResult(row, summary={}, checked={})])
@@ -241,50 +226,58 @@ def test_resolve_rows():
     assert table.resolve_rows("barrett_sphere")[0].size == table.DEFAULT_CANDIDATES
 
 
-def test_splice_docs(tmp_path):
-    doc = tmp_path / "r.md"
-    doc.write_text("# R\n\nkeep\n")
-    table.splice_docs(doc, "## T\n\nnew\n")
-    assert (
-        doc.read_text() == f"# R\n\nkeep\n\n{table.BEGIN_MARKER}\n## T\n\nnew\n{table.END_MARKER}\n"
+def test_splice(tmp_path):
+    doc = tmp_path / "README.md"
+    doc.write_text(f"# R\n\n{table.README_BEGIN}\nold\n{table.README_END}\n\nkeep\n")
+    table.splice(doc, "| new |\n")
+    assert doc.read_text() == (
+        f"# R\n\n{table.README_BEGIN}\n| new |\n{table.README_END}\n\nkeep\n"
     )
-    table.splice_docs(doc, "## T2\n")
-    assert doc.read_text() == f"# R\n\nkeep\n\n{table.BEGIN_MARKER}\n## T2\n{table.END_MARKER}\n"
-    doc.write_text(f"x\n{table.END_MARKER}\n{table.BEGIN_MARKER}\n")
-    with pytest.raises(table.TableError, match="exactly one"):
-        table.splice_docs(doc, "s")
+    for text in ("no markers\n", f"x\n{table.README_END}\n{table.README_BEGIN}\n"):
+        doc.write_text(text)
+        with pytest.raises(table.TableError, match="exactly one"):
+            table.splice(doc, "s")
+        assert doc.read_text() == text
+
+
+def _fake_steps(monkeypatch) -> list:
+    """Fake the steps' work (files with fixed contents), recording each call: for tests of the
+    bookkeeping only."""
+    calls: list = []
+
+    class Dataset(list):
+        pass
+
+    def fake_generate(spec, size, out, seed, workers, *, desc):
+        calls.append(("generate", None))
+        out.write_bytes(b"dataset")
+        return Dataset([0] * 3)
+
+    def fake_fit(data, out, settings):
+        calls.append(("fit", settings))
+        out.write_text(json.dumps(settings.inputs(), sort_keys=True))
+        return {"k": 2, "rule": "explicit"}, None
+
+    def fake_evaluate(model, data, out, settings):
+        calls.append((settings.step, settings))
+        pipeline.write_json(out, {"success_rate": 0.5, "check_geometry": settings.check_geometry})
+        return {}
+
+    monkeypatch.setattr(pipeline, "generate", fake_generate)
+    monkeypatch.setattr(pipeline, "fit", fake_fit)
+    monkeypatch.setattr(pipeline, "evaluate", fake_evaluate)
+    return calls
 
 
 def test_rerun_forces_a_step_and_the_steps_after_it(tmp_path, monkeypatch, capsys):
-    # The steps' work is faked (files with fixed contents): this tests the bookkeeping only.
-    calls = []
-
-    def fake_generate(row, source, size, out, opts):
-        calls.append("generate")
-        out.write_bytes(b"dataset")
-        return [0] * 3
-
-    def fake_fit(data, out, opts):
-        calls.append("fit")
-        out.write_text("{}")
-        return {"k": 2, "rule": "explicit"}
-
-    def fake_evaluate(model, data, out, opts, check):
-        calls.append("evaluate_checked" if check else "evaluate")
-        table._write_json(out, {"success_rate": 0.5, "check_geometry": bool(check)})
-        return {}
-
-    monkeypatch.setattr(table, "_generate", fake_generate)
-    monkeypatch.setattr(table, "_fit", fake_fit)
-    monkeypatch.setattr(table, "_evaluate", fake_evaluate)
-    monkeypatch.setattr(table, "_evaluate_supports_check", lambda: True)
+    calls = _fake_steps(monkeypatch)
     rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
 
     def run(*rerun):
         calls.clear()
         opts.rerun = tuple(rerun)
         res = table.build_table(tmp_path, rows, opts)
-        return [log.status for log in res[0].logs], list(calls), res[0].logs
+        return [log.status for log in res[0].logs], [c[0] for c in calls], res[0].logs
 
     assert run()[:2] == (["ran"] * 4, list(table.STEPS))
     manifest = json.loads((tmp_path / "state" / f"{ROW}.evaluate_checked.json").read_text())
@@ -322,93 +315,63 @@ def test_rerun_forces_a_step_and_the_steps_after_it(tmp_path, monkeypatch, capsy
     assert "--rerun STEP" in capsys.readouterr().out
 
 
-def _fake_steps(monkeypatch, option: str) -> list:
-    """Fake every step's work; the fits record ``opts.<option>`` in the returned list. For
-    tests of which manifests an option invalidates."""
-    monkeypatch.setattr(table, "_generate", lambda row, s, n, out, o: [out.write_bytes(b"d")])
-    seen: list = []
-
-    def fake_fit(data, out, opts):
-        seen.append(getattr(opts, option))
-        out.write_text(json.dumps({option: seen[-1]}))
-        return {"k": 2, "rule": "explicit"}
-
-    monkeypatch.setattr(table, "_fit", fake_fit)
-    monkeypatch.setattr(table, "_evaluate", lambda m, d, out, o, c: table._write_json(out, {}))
-    monkeypatch.setattr(table, "_evaluate_supports_check", lambda: True)
-    return seen
-
-
-def test_lift_pruning_is_a_fit_input_only_when_on(tmp_path, monkeypatch):
-    seen = _fake_steps(monkeypatch, "lift_prune_queries")
+def test_a_manifest_of_the_old_format_is_refused_with_how_to_redo_it(tmp_path, monkeypatch):
+    _fake_steps(monkeypatch)
     rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
-    opts.lift_prune_queries = 0
     table.build_table(tmp_path, rows, opts)
+    manifest = tmp_path / "state" / f"{ROW}.generate.json"
+    rec = json.loads(manifest.read_text())
+    manifest.write_text(json.dumps(dict(rec, version="graspgmm-table-1")))
+    with pytest.raises(table.TableError, match=r"--rerun generate, or use a new --out"):
+        table.build_table(tmp_path, rows, opts)
+    opts.rerun = ("generate",)  # the way out the message names
+    res = table.build_table(tmp_path, rows, opts)
+    assert [log.status for log in res[0].logs] == ["redone"] * 4
+    assert json.loads(manifest.read_text())["version"] == table.MANIFEST_VERSION
+
+
+def test_the_lift_pruning_settings_are_fit_inputs(tmp_path, monkeypatch):
+    calls = _fake_steps(monkeypatch)
+    rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
     manifest = tmp_path / "state" / f"{ROW}.fit.json"
-    assert "lift_prune_queries" not in json.loads(manifest.read_text())["inputs"]
-    redone = ["skipped", "redone", "redone", "redone"]
-    for n, default in ((40, 40), (None, table.DEFAULT_LIFT_PRUNE_QUERIES["barrett"])):
-        opts.lift_prune_queries = n
+    table.build_table(tmp_path, rows, opts)
+    inputs = json.loads(manifest.read_text())["inputs"]
+    assert (inputs["lift_prune_queries"], inputs["lift_min_hold"], inputs["lift_rounds"]) == (
+        10,
+        0.5,
+        1,
+    )
+    # The Barrett hand's own values, given: nothing to redo.
+    opts.lift_min_hold, opts.lift_rounds = 0.5, 1
+    res = table.build_table(tmp_path, rows, opts)
+    assert [log.status for log in res[0].logs] == ["skipped"] * 4
+    for option, value in (("lift_min_hold", 0.8), ("lift_rounds", 3), ("lift_prune_queries", 0)):
+        setattr(opts, option, value)
+        calls.clear()
         res = table.build_table(tmp_path, rows, opts)
-        assert [log.status for log in res[0].logs] == redone
-        assert json.loads(manifest.read_text())["inputs"]["lift_prune_queries"] == default
-    assert seen == [0, 40, 600]
-    icub = table.resolve_rows("icub_cylinder")[0]
+        assert [log.status for log in res[0].logs] == ["skipped", "redone", "redone", "redone"]
+        assert getattr(calls[0][1], option) == value
+    # Without the lift pruning its bar and rounds change nothing.
+    opts.lift_min_hold = 0.9
+    res = table.build_table(tmp_path, rows, opts)
+    assert [log.status for log in res[0].logs] == ["skipped"] * 4
+
+    icub = table.resolve_rows("icub_cuboid")[0]
+    opts.lift_prune_queries = opts.lift_min_hold = opts.lift_rounds = None
     assert opts.lift_prune_for(icub) == 200 and opts.lift_prune_for(rows[0]) == 600
+    assert opts.lift_min_hold_for(icub) == 0.75 and opts.lift_min_hold_for(rows[0]) == 0.5
+    assert opts.lift_rounds_for(icub) == 2 and opts.lift_rounds_for(rows[0]) == 1
     opts.components = "auto"
     assert opts.lift_prune_for(rows[0]) == 0
     opts.components, opts.lift_prune_queries = "success", 40
     assert "--lift-prune-queries 40" in table.command_line(rows, opts)
-    args = cli.build_parser().parse_args(["table", "--lift-prune-queries", "40"])
-    assert table.options_from_args(args).lift_prune_queries == 40
-    args = cli.build_parser().parse_args(["fit", "d.npz", "--out", "m.json"])
-    assert args.lift_prune_queries is None  # the hand's default, as in the table
-
-
-@pytest.mark.parametrize(
-    ("option", "first", "other", "icub", "bad"),
-    [("lift_min_hold", 0.5, 0.8, 0.75, "1.5"), ("lift_rounds", 1, 3, 2, "0")],
-)
-def test_a_lift_option_is_a_fit_input_only_when_not_the_first(
-    tmp_path, monkeypatch, option, first, other, icub, bad
-):
-    # Fits made before the option existed (all at its first value: the bar 0.5, one round)
-    # stay valid; another value redoes them.
-    seen = _fake_steps(monkeypatch, option)
-    rows, opts = table.resolve_rows(ROW), _opts(tmp_path / "nowhere")
-    opts.lift_prune_queries = 10
-    manifest = tmp_path / "state" / f"{ROW}.fit.json"
-    table.build_table(tmp_path, rows, opts)
-    inputs = json.loads(manifest.read_text())["inputs"]
-    assert option not in inputs
-    assert inputs["lift_world"] == "fresh per test"  # the fit lift-tests grasps
-    setattr(opts, option, first)  # the Barrett hand's own value, given: nothing to redo
-    res = table.build_table(tmp_path, rows, opts)
-    assert [log.status for log in res[0].logs] == ["skipped"] * 4
-    setattr(opts, option, other)
-    res = table.build_table(tmp_path, rows, opts)
-    assert [log.status for log in res[0].logs] == ["skipped", "redone", "redone", "redone"]
-    assert json.loads(manifest.read_text())["inputs"][option] == other
-    assert seen == [first, other]  # the hand's value is resolved before the fit
-    resolve = getattr(opts, f"{option}_for")
-    setattr(opts, option, None)
-    assert resolve(table.resolve_rows("icub_cuboid")[0]) == icub and resolve(rows[0]) == first
-    setattr(opts, option, other)
-    flag = "--" + option.replace("_", "-")
-    assert f"{flag} {other}" in table.command_line(rows, opts)
-    args = cli.build_parser().parse_args(["table", flag, str(other)])
-    assert getattr(table.options_from_args(args), option) == other
-    assert getattr(cli.build_parser().parse_args(["table"]), option) is None
-    with pytest.raises(SystemExit):
-        cli.build_parser().parse_args(["table", flag, bad])
-
-
-def test_the_icub_rows_record_their_contact_geometry():
-    # The iCub rows' steps record the convex contact geometry, the Barrett rows' nothing new.
-    icub, barrett = table.resolve_rows("icub_cuboid")[0], table.resolve_rows(ROW)[0]
-    assert table._contact_geometry(icub) == {
-        "object_collision": "convex",
-        "convex_bound_tolerance": 1e-4,
-        "lift_body_tolerance": 1e-4,
-    }
-    assert table._contact_geometry(barrett) == {}
+    for flag, value, bad in (
+        ("--lift-prune-queries", 40, "-1"),
+        ("--lift-min-hold", 0.8, "1.5"),
+        ("--lift-rounds", 3, "0"),
+    ):
+        args = cli.build_parser().parse_args(["table", flag, str(value)])
+        assert getattr(table.options_from_args(args), flag[2:].replace("-", "_")) == value
+        assert getattr(cli.build_parser().parse_args(["table"]), flag[2:].replace("-", "_")) is None
+        with pytest.raises(SystemExit):
+            cli.build_parser().parse_args(["table", flag, bad])

@@ -8,13 +8,14 @@
 5. write ``report.md`` with the figures.
 
 Every stage is the library's own code path (the same as ``graspgmm generate``/``fit``); the demo
-only chooses small sizes and writes the report. Re-running it reuses a finished dataset.
+only chooses small sizes and writes the report. It runs through
+:func:`graspgmm.pipeline.run_pipeline`, so re-running it into the same folder reuses the
+finished dataset and model.
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import re
 import time
 from pathlib import Path
@@ -24,19 +25,6 @@ import numpy as np
 import graspgmm
 
 DEFAULT_OBJECT = "ashtray"
-
-
-def _sample_queries(obj, n: int, rng: np.random.Generator) -> np.ndarray:
-    """Hand poses 3–50 cm outside the object's bounding sphere, orientation uniform on SO(3)."""
-    from scipy.spatial.transform import Rotation
-
-    u = rng.normal(size=(n, 3))
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    radius = float(np.linalg.norm(obj.mesh.bounding_box.extents)) / 2
-    dist = radius + rng.uniform(0.03, 0.50, n)
-    pos = obj.center_of_mass + u * dist[:, None]
-    quat = Rotation.random(n, random_state=int(rng.integers(1 << 31))).as_quat()
-    return np.concatenate([pos, quat], axis=1)
 
 
 def _render_pairs(scene, hand, queries, batch, indices, path: Path) -> list[dict]:
@@ -116,80 +104,65 @@ def run_demo(
 
     from scipy.spatial.transform import Rotation
 
-    from graspgmm import quality
-    from graspgmm.selection import SUCCESS_SEED, fit_model_by_success
-    from graspgmm.fitting.export import fit_dataset
+    from graspgmm.dataset import GraspDataset
+    from graspgmm.evaluation.queries import sample_queries
     from graspgmm.fitting.plots import plot_slice, plot_sweep
-    from graspgmm.generation import run
-    from graspgmm.generation.lattice import LatticeTask
-    from graspgmm.scenario import geometry_for_metadata
+    from graspgmm.generation.tasks import GenerationSpec
     from graspgmm.hands import get_hand
+    from graspgmm.objects import load_object
     from graspgmm.outputs import check_dir, make_dir, write_text
+    from graspgmm.pipeline import FitSettings, PipelinePaths, run_pipeline
+    from graspgmm.selection import SUCCESS_SEED
     from graspgmm.sim.scene import Scene
 
     out = check_dir(out_dir, "demo folder")
     t0 = time.perf_counter()
-    task = LatticeTask(
-        "barrett",
-        object_name,
-        1.0,
-        candidates,
-        mu=quality.DEFAULT_MU,
-        contact_model=quality.DEFAULT_CONTACT_MODEL,
-    )
+    obj = load_object(object_name)
     make_dir(out)
     # A mesh path's stem, with anything a file name should not hold replaced.
-    label = re.sub(r"[^A-Za-z0-9_.-]", "_", task.object.name) or "object"
+    label = re.sub(r"[^A-Za-z0-9_.-]", "_", obj.name) or "object"
     data_path = out / f"barrett_{label}.npz"
-    ds = run(
-        task,
-        candidates,
-        data_path,
-        seed,
-        workers,
-        progress=progress,
-        desc=f"generate {label}",
-    )
-    t_gen = time.perf_counter() - t0
-    if len(ds) == 0:
-        raise ValueError(f"no force-closure grasp found on {label!r}; try more candidates")
-
-    t1 = time.perf_counter()
-    sha = hashlib.sha256(data_path.read_bytes()).hexdigest()
+    model_path = out / "model.json"
     success = components == "success"
-    fit = fit_dataset(
-        ds,
-        components="auto" if success else components,
+    workers = workers or os.cpu_count() or 1
+    fit_settings = FitSettings(
+        components=components,
         k_range=(10, 60) if success else (5, 60),
         k_step=10 if success else 5,
         seed=seed,
+        success_queries=success_queries,
+        success_seed=seed + SUCCESS_SEED,
+        geometry=True,  # as `graspgmm fit`: the planner checks its placements
+        workers=workers,
         progress=progress,
-        dataset_sha256=sha,
     )
-    # The geometry `graspgmm fit` attaches, so that the planner checks the placements.
-    fit.geometry = geometry_for_metadata(ds.metadata)
-    fit.model = fit.model_for(fit.k, fit.rule)
-    model, k, rule, scores = fit.model, fit.k, fit.rule, {}
-    if success:
-        k, scores, model = fit_model_by_success(
-            fit,
-            data_path,
-            queries=success_queries,
-            seed=seed + SUCCESS_SEED,
-            workers=workers or os.cpu_count() or 1,
-            progress=progress,
-        )
-        rule = "success"
-    model_path = out / "model.json"
-    model.save(model_path)
-    plot_sweep(fit.sweep, out / "k_sweep.png", k)
-    plot_slice(model, fit.features, out / "model_slice.png")
-    t_fit = time.perf_counter() - t1
+    plots = [out / "k_sweep.png", out / "model_slice.png"]
+    result = run_pipeline(
+        f"barrett_{label}",
+        GenerationSpec("barrett", object_name),
+        candidates,
+        PipelinePaths(data_path, model_path, out / "state"),
+        fit_settings=fit_settings,
+        seed=seed,
+        workers=workers,
+        # The plots need the sweep, which only a fit in this run holds.
+        rerun=() if all(p.is_file() for p in plots) else ("fit",),
+        quiet=False,
+    )
+    ds = GraspDataset.load(data_path)
+    t_gen = result.logs[0].seconds or 0.0
+    info = result.fit
+    k, rule = info["k"], info["rule"]
+    scores = {int(kk): v for kk, v in info.get("scores", {}).items()}
+    model = graspgmm.GmmModel.load(model_path)
+    if result.fit_result is not None:
+        plot_sweep(result.fit_result.sweep, plots[0], k)
+        plot_slice(model, result.fit_result.features, plots[1])
+    t_fit = result.logs[1].seconds or 0.0
 
     planner = graspgmm.Planner.load(model_path)
-    rng = np.random.default_rng(seed)
-    hand, obj = get_hand("barrett"), task.object
-    q = _sample_queries(obj, queries, rng)
+    hand = get_hand("barrett")
+    q, _ = sample_queries(obj, queries, seed)
     identity = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
     batch = planner.plan_batch(q, identity)
     times = []
@@ -211,7 +184,7 @@ def run_demo(
 
     report = out / "report.md"
     lines = [
-        f"# graspgmm demo: Barrett hand, {task.object.name}",
+        f"# graspgmm demo: Barrett hand, {obj.name}",
         "",
         f"Seed {seed}. Total time {time.perf_counter() - t0:.0f} s.",
         "",
@@ -224,12 +197,12 @@ def run_demo(
         "",
         "## 2. Model (EM with k-means initialization)",
         "",
-        f"K = {k} (rule `{rule}`), encoding `{fit.encoding}`, fitted in {t_fit:.0f} s. "
+        f"K = {k} (rule `{rule}`), encoding `{info['encoding']}`, fitted in {t_fit:.0f} s. "
         f"Model: `{model_path.name}`."
         + (
             f" K was chosen by the success of each K's planned grasps (geometry check on) in "
             f"the simulator on {success_queries} held-out queries (seed {seed + SUCCESS_SEED}); "
-            f"the likelihood rule `auto` would pick K = {fit.k}."
+            f"the likelihood rule `auto` would pick K = {info.get('k_auto')}."
             if success
             else ""
         ),
@@ -247,7 +220,8 @@ def run_demo(
         "",
         "## 3. Planning",
         "",
-        f"{queries} random hand poses, 3–50 cm outside the bounding sphere, random orientation.",
+        f"{queries} random hand poses 3–50 cm from the surface, orientation uniform on SO(3) "
+        "(the evaluation's query sampler).",
         "",
         "| figure | value |",
         "|---|---|",

@@ -1,0 +1,307 @@
+"""The table as Markdown: the whole results page from its template, and the README's table.
+
+``docs/results.md`` is :func:`render_page` of one run, written whole; the README's result table
+is :func:`render_readme` of the same records, spliced between :data:`README_BEGIN` and
+:data:`README_END`. Nothing in either is typed by hand.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+
+from graspgmm.table.options import TableOptions
+from graspgmm.table.records import estimate_full_seconds, table_records
+from graspgmm.table.rows import Row, TableError
+from graspgmm.table.run import RowResult
+
+__all__ = [
+    "MD_COLUMNS",
+    "MD_EXTRA_COLUMNS",
+    "README_BEGIN",
+    "README_END",
+    "command_line",
+    "render_page",
+    "render_readme",
+    "render_tables",
+    "splice",
+]
+
+README_BEGIN = "<!-- results:begin -->"
+README_END = "<!-- results:end -->"
+
+#: Columns of the Table I Markdown table (the paper's in brackets in each cell).
+MD_COLUMNS = (
+    "row",
+    "robot/object",
+    "training size",
+    "quality train",
+    "K",
+    "success",
+    "quality result",
+    "time mean (µs)",
+    "time variance (µs²)",
+)
+#: Columns of the second Markdown table (beyond the paper).
+MD_EXTRA_COLUMNS = (
+    "row",
+    "success, check off / on",
+    "collision-free, off / on",
+    "check: fallbacks",
+    "force-closure, off / on",
+    "robust success, off / on",
+    "lift rate, off / on (95% interval of on)",
+    "baseline success / robust",
+    "plan µs, Python call: off / on",
+    "plan µs, core batch: off / on",
+    "wall s: generate / fit / evaluate",
+)
+
+
+def _pct(x) -> str:
+    return "–" if x is None else f"{100 * x:.1f}%"
+
+
+def _pct0(x) -> str:
+    return "–" if x is None else f"{100 * x:.0f}%"
+
+
+def _interval_pct(lo, hi) -> str:
+    """`` (81–94%)``, or nothing without an interval."""
+    return "" if lo is None else f" ({100 * lo:.0f}–{100 * hi:.0f}%)"
+
+
+def _num(x, fmt: str) -> str:
+    return "–" if x is None else format(x, fmt)
+
+
+def _paper(x, fmt: str) -> str:
+    return "" if x is None else f" ({format(x, fmt)})"
+
+
+def _paper_pct(x) -> str:
+    return "" if x is None else f" ({100 * x:.0f}%)"
+
+
+def _table(columns: Sequence[str], rows: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    return lines + ["| " + " | ".join(cells) + " |" for cells in rows]
+
+
+def _main_rows(recs: list[dict]) -> list[list[str]]:
+    return [
+        [
+            rec["row"],
+            f"{rec['robot']}/{rec['object']}",
+            _num(rec["training_size"], "d") + _paper(rec["paper_training_size"], "d"),
+            _num(rec["quality_train"], ".4f") + _paper(rec["paper_quality_train"], ".4f"),
+            _num(rec["components"], "d") + _paper(rec["paper_components"], "d"),
+            _pct(rec["success"]) + _paper_pct(rec["paper_success"]),
+            _num(rec["quality_result"], ".4f") + _paper(rec["paper_quality_result"], ".4f"),
+            _num(rec["time_mean_us"], ".2f") + _paper(rec["paper_time_mean_us"], ",.0f"),
+            _num(rec["time_var_us2"], ".3f") + _paper(rec["paper_time_var_us2"], ",.0f"),
+        ]
+        for rec in recs
+    ]
+
+
+def _extra_rows(recs: list[dict]) -> list[list[str]]:
+    def wall(rec: dict) -> str:
+        text = " / ".join(
+            _num(rec[k], ".0f") for k in ("seconds_generate", "seconds_fit", "seconds_evaluate")
+        )
+        if rec["seconds_evaluate_checked"] is not None:
+            text += f" + {rec['seconds_evaluate_checked']:.0f}"
+        return text
+
+    return [
+        [
+            rec["row"],
+            f"{_pct(rec['success'])} / {_pct(rec['success_checked'])}",
+            f"{_pct(rec['collision_free'])} / {_pct(rec['collision_free_checked'])}",
+            _pct(rec["fallback_rate_checked"]),
+            f"{_pct(rec['force_closure'])} / {_pct(rec['force_closure_checked'])}",
+            f"{_pct(rec['robust_success'])} / {_pct(rec['robust_success_checked'])}",
+            f"{_pct(rec['lift_rate'])} / {_pct(rec['lift_rate_checked'])}"
+            + _interval_pct(rec["lift_rate_checked_ci95_low"], rec["lift_rate_checked_ci95_high"]),
+            f"{_pct(rec['baseline_success'])} / {_pct(rec['baseline_robust_success'])}",
+            f"{_num(rec['time_mean_us'], '.2f')} / {_num(rec['time_mean_us_checked'], '.2f')}",
+            f"{_num(rec['core_batch_us'], '.3f')} / {_num(rec['core_batch_us_checked'], '.3f')}",
+            wall(rec),
+        ]
+        for rec in recs
+    ]
+
+
+def _settings(results: Sequence[RowResult], opts: TableOptions) -> str:
+    comp = (
+        f"K by grasp success on {opts.success_queries} queries per K (seed "
+        f"{opts.success_seed}), sweep K = {opts.k_range[0]}…{opts.k_range[1]} step {opts.k_step}"
+        if opts.components == "success"
+        else f"K rule `{opts.components}`"
+    )
+    sizes = ", ".join(f"{r.row.name} {r.size}" for r in results if r.size)
+    sigma = "by success" if opts.sigma is None else format(opts.sigma, "g")
+    return (
+        f"{opts.queries} evaluation queries (seed {opts.seed}, σ = {sigma}), lift test on the "
+        f"first {min(opts.lift_queries, opts.queries)} queries; {comp}; `{opts.encoding}` "
+        f"encoding; generator sizes (lattice candidates, iCub IPOPT starts): {sizes}; "
+        f"{opts.workers} worker(s)."
+    )
+
+
+def render_tables(results: Sequence[RowResult], opts: TableOptions) -> str:
+    """The paper's columns, the columns beyond the paper, and the notes of the run."""
+    recs = table_records(results)
+    lines = [
+        "Our value first, the paper's in brackets.",
+        "",
+        *_table(MD_COLUMNS, _main_rows(recs)),
+        "",
+        "Beyond the paper:",
+        "",
+        *_table(MD_EXTRA_COLUMNS, _extra_rows(recs)),
+    ]
+    notes = [f"`{r.row.name}`: {r.note}" for r in results if r.note]
+    est = [
+        (r.row.name, estimate_full_seconds(rec, opts, r.row))
+        for r, rec in zip(results, recs, strict=True)
+    ]
+    est = [(n, e) for n, e in est if e is not None]
+    if est:
+        notes.append(
+            "Linear extrapolation of the measured wall times to the default settings (the rows' "
+            "generator sizes, 3,000 queries, 300 success queries per K), same workers: "
+            + ", ".join(f"{n} ≈ {e / 60:.0f} min" for n, e in est)
+            + "."
+        )
+    if notes:
+        lines += ["", *[f"* {n}" for n in notes]]
+    return "\n".join(lines)
+
+
+def _render_paper(results: Sequence[RowResult]) -> str:
+    recs = [r for r in table_records(results) if r["paper_success"] is not None]
+    if not recs:
+        return "No row of this run has a counterpart in the paper's Table I."
+    rows = [
+        [
+            f"{rec['robot']}/{rec['object']}",
+            f"{_pct(rec['success_checked'])} / {_pct(rec['success'])}",
+            _pct0(rec["paper_success"]),
+            f"{_num(rec['components'], 'd')} ({rec['paper_components']})",
+            f"{_num(rec['time_mean_us'], '.2f')} ({rec['paper_time_mean_us']:,.0f})",
+        ]
+        for rec in recs
+    ]
+    cols = ("robot/object", "success, check on / off", "paper", "K (paper)", "plan µs (paper)")
+    return "\n".join(_table(cols, rows))
+
+
+def command_line(rows: Sequence[Row], opts: TableOptions) -> str:
+    """The ``graspgmm table`` command that reproduces ``opts`` on ``rows``."""
+    args = ["graspgmm table --out DIR", f"--rows {','.join(r.name for r in rows)}"]
+    defaults = TableOptions()
+    flags = {
+        "queries": "--queries",
+        "starts": "--starts",
+        "candidates": "--candidates",
+        "candidates_scale": "--candidates-scale",
+        "components": "--components",
+        "success_queries": "--success-queries",
+        "landing_queries": "--landing-queries",
+        "lift_prune_queries": "--lift-prune-queries",
+        "lift_min_hold": "--lift-min-hold",
+        "lift_rounds": "--lift-rounds",
+        "k_step": "--k-step",
+        "encoding": "--encoding",
+        "seed": "--seed",
+        "sigma": "--sigma",
+        "lift_queries": "--lift-queries",
+    }
+    for key, flag in flags.items():
+        value = getattr(opts, key)
+        if value != getattr(defaults, key):
+            args.append(f"{flag} {value:g}" if isinstance(value, float) else f"{flag} {value}")
+    if tuple(opts.k_range) != tuple(defaults.k_range):
+        args.append(f"--k-range {opts.k_range[0]}:{opts.k_range[1]}")
+    args.append(f"--workers {opts.workers}")
+    return " ".join(args)
+
+
+def render_page(results: Sequence[RowResult], opts: TableOptions) -> str:
+    """The whole results page: the package's template with the run's command, settings,
+    tables and comparison with the paper."""
+    template = resources.files("graspgmm.table").joinpath("results_template.md").read_text()
+    fields = {
+        "command": command_line([r.row for r in results], opts) + " --write-docs",
+        "settings": _settings(results, opts),
+        "table": render_tables(results, opts),
+        "paper": _render_paper(results),
+    }
+    text = template
+    for key, value in fields.items():
+        text = text.replace("{" + key + "}", value)
+    return text
+
+
+def render_readme(results: Sequence[RowResult], opts: TableOptions) -> str:
+    """The README's result table: success with the check on, the paper's, and the lift rate,
+    one column per row."""
+    recs = table_records(results)
+    cols = ["", *[f"{rec['robot']}/{rec['object']}" for rec in recs]]
+    rows = [
+        ["graspgmm", *[_pct(rec["success_checked"]) for rec in recs]],
+        [
+            "paper (Table I)",
+            *["" if rec["paper_success"] is None else _pct0(rec["paper_success"]) for rec in recs],
+        ],
+        [
+            "lift test, planner (nearest stored grasp)",
+            *[
+                f"{_pct0(rec['lift_rate_checked'])} ({_pct0(rec['baseline_lift_rate'])})"
+                for rec in recs
+            ],
+        ],
+    ]
+    lift = min(opts.lift_queries, opts.queries)
+    lines = [
+        "Success (PyBullet: force-closure, within joint limits, no penetration beyond 1 mm), "
+        "planner with the check on (`graspgmm table`, [docs/results.md](docs/results.md); "
+        f"every row at {opts.queries:,} queries, lift test on the first {lift}):",
+        "",
+        *_table(cols, rows),
+    ]
+    robust = [rec["robust_success_checked"] for rec in recs if rec["robot"] == "barrett"]
+    base = [rec["baseline_robust_success"] for rec in recs if rec["robot"] == "barrett"]
+    robust, base = [x for x in robust if x is not None], [x for x in base if x is not None]
+    if robust and base:
+        lines += [
+            "",
+            "Under 5 mm / 3° of object-pose noise the planner keeps "
+            f"{_pct(min(robust))}–{_pct(max(robust))} of its Barrett grasps, against "
+            f"{_pct(min(base))}–{_pct(max(base))} for replaying the nearest training grasp.",
+        ]
+    return "\n".join(lines)
+
+
+def splice(doc: Path, section: str, begin: str = README_BEGIN, end: str = README_END) -> None:
+    """Put ``section`` between the markers ``begin`` and ``end`` of ``doc``.
+
+    The rest of the file is kept byte for byte.
+
+    Raises
+    ------
+    TableError
+        Unless the file holds exactly one ``begin`` before exactly one ``end``.
+    """
+    text = doc.read_text()
+    b, e = text.find(begin), text.find(end)
+    if b < 0 or e < b or text.count(begin) > 1 or text.count(end) > 1:
+        raise TableError(f"{doc}: need exactly one {begin} before exactly one {end}")
+    new = text[:b] + f"{begin}\n{section.rstrip()}\n" + text[e:]
+    tmp = doc.with_name(f".{doc.name}.{os.getpid()}.tmp")
+    tmp.write_text(new)
+    os.replace(tmp, doc)
