@@ -21,7 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from graspgmm.argtypes import stall_checks
-from graspgmm.generation.optimization import ICubOptimizationTask, NlpSettings, distinct_optima
+from graspgmm.generation.multistart import distinct_optima
+from graspgmm.generation.nlp import NlpSettings
+from graspgmm.generation.optimization import ICubOptimizationTask
 from graspgmm.generation.runner import run
 
 

@@ -16,7 +16,7 @@ import pytest
 from scipy.spatial import ConvexHull
 
 import graspgmm
-from graspgmm import geometry
+from graspgmm import geometry, scenario
 from graspgmm.hands import get_hand
 from graspgmm.hands.kinematics import KinematicTree
 from graspgmm.objects import load_object
@@ -282,9 +282,9 @@ def test_fingertips(exported):
         for tip in h["fingertips"]:
             np.testing.assert_allclose(tip["point"], [0.05, 0, 0], atol=1e-15)
     else:
-        from graspgmm.hands.icub import _cached_icub
+        from graspgmm.hands.icub import shared_icub
 
-        pads = {p.link: p.point for p in _cached_icub().pads}
+        pads = {p.link: p.point for p in shared_icub().pads}
         for tip in h["fingertips"]:
             np.testing.assert_array_equal(tip["point"], pads[names[tip["link"]]])
             # thinning keeps the pad a vertex of its link's hull
@@ -296,9 +296,9 @@ def test_mesh_hulls_are_thinned_and_stay_close():
     pytest.importorskip("icub_models")
     hand = get_hand("icub")
     geom = geometry.export_geometry(hand, load_object("cuboid"))
-    from graspgmm.hands.icub import _cached_icub
+    from graspgmm.hands.icub import shared_icub
 
-    full = _cached_icub().link_hulls
+    full = shared_icub().link_hulls
     for link in geom["hand"]["links"]:
         (hull,) = link["hulls"]
         assert 4 <= len(hull) <= geometry.MAX_MESH_HULL_VERTICES
@@ -462,7 +462,7 @@ def test_object_hull_cap_is_a_keyword_and_checked():
         (hull,) = geom["object"]["hulls"]
         assert 8 <= len(hull) <= cap and ConvexHull(np.asarray(hull)).volume > 0
     meta = {"hand": "barrett", "object": "sphere", "object_source": "builtin:sphere"}
-    got = geometry.geometry_for_metadata(meta, max_object_hull_vertices=64)
+    got = scenario.geometry_for_metadata(meta, max_object_hull_vertices=64)
     assert got == geometry.export_geometry(hand, obj, max_object_hull_vertices=64)
     for bad in (7, 0, 64.0, True):
         with pytest.raises(geometry.GeometryError, match="max_object_hull_vertices"):
@@ -524,22 +524,22 @@ def test_dict_is_plain_json_with_the_documented_fields(exported):
 
 
 def test_geometry_for_metadata_builds_what_the_evaluation_builds():
-    from graspgmm.sim.judge import Executor
     from graspgmm.scenario import ExecutorSpec
+    from graspgmm.sim.judge import Executor
 
     meta = {"hand": "barrett", "object": "cylinder", "object_source": "builtin:cylinder"}
-    hand, obj = geometry.hand_and_object(meta)
+    hand, obj = scenario.hand_and_object(meta)
     ex = Executor(ExecutorSpec.from_metadata(meta, 0.0))
     assert hand.name == ex.hand.name and hand.urdf_path == ex.hand.urdf_path
     np.testing.assert_array_equal(obj.mesh.vertices, ex.obj.mesh.vertices)
-    got = geometry.geometry_for_metadata(meta)
+    got = scenario.geometry_for_metadata(meta)
     assert got == geometry.export_geometry(ex.hand, ex.obj)
 
 
 def test_geometry_for_metadata_icub_superquadric():
     pytest.importorskip("icub_models")
-    from graspgmm.sim.judge import Executor
     from graspgmm.scenario import ExecutorSpec
+    from graspgmm.sim.judge import Executor
     from graspgmm.superquadric import cylinder
 
     sq = cylinder()
@@ -550,18 +550,18 @@ def test_geometry_for_metadata_icub_superquadric():
         "object_source": "superquadric",
         "superquadric": sq.to_dict(),
     }
-    hand, obj = geometry.hand_and_object(meta)
+    hand, obj = scenario.hand_and_object(meta)
     ex = Executor(ExecutorSpec.from_metadata(meta, 0.0))
     assert hand.name == ex.hand.name == "icub"
     np.testing.assert_array_equal(obj.mesh.vertices, ex.obj.mesh.vertices)
-    geom = geometry.geometry_for_metadata(meta)
+    geom = scenario.geometry_for_metadata(meta)
     assert geom["hand"]["name"] == "icub" and geom["object"]["name"] == sq.name
     assert len(geom["object"]["hulls"]) == 1  # a superquadric with eps <= 2 is convex
 
 
 def test_geometry_for_metadata_rejects_unknown_objects():
     with pytest.raises(ValueError, match="neither a built-in"):
-        geometry.geometry_for_metadata({"hand": "barrett", "object": "no-such-thing"})
+        scenario.geometry_for_metadata({"hand": "barrett", "object": "no-such-thing"})
 
 
 def _close(a, b, tol=1e-12) -> bool:
@@ -613,7 +613,7 @@ def test_fit_embeds_the_geometry_unless_told_not_to(tmp_path):
     ds = _tiny_barrett_dataset()
     data = tmp_path / "g.npz"
     ds.save(data)
-    expected = geometry.geometry_for_metadata(ds.metadata)
+    expected = scenario.geometry_for_metadata(ds.metadata)
     with_geom, without = tmp_path / "a.json", tmp_path / "b.json"
     argv = ["fit", str(data), "--components", "3", "--no-progress"]
     assert main([*argv, "--out", str(with_geom)]) == 0
@@ -626,8 +626,8 @@ def test_fit_embeds_the_geometry_unless_told_not_to(tmp_path):
 def test_fit_from_args_passes_the_geometry_to_every_exported_model(tmp_path, monkeypatch):
     # The wiring alone, whatever the compiled core: a stand-in constructor records what it
     # is given and builds the model without it.
-    from graspgmm.commands.fit import fit_from_args
     from graspgmm.cli import build_parser
+    from graspgmm.commands.fit import fit_from_args
 
     real = graspgmm.GmmModel
     seen = []
@@ -640,7 +640,7 @@ def test_fit_from_args_passes_the_geometry_to_every_exported_model(tmp_path, mon
     ds = _tiny_barrett_dataset()
     data = tmp_path / "g.npz"
     ds.save(data)
-    expected = geometry.geometry_for_metadata(ds.metadata)
+    expected = scenario.geometry_for_metadata(ds.metadata)
     args = build_parser().parse_args(["fit", str(data), "--out", "m.json", "--no-progress"])
     _, result = fit_from_args(args, components="3")
     assert seen[-1] == expected and result.geometry == expected

@@ -6,14 +6,9 @@ import sys
 import numpy as np
 import pytest
 
-from graspgmm.generation.optimization import (
-    IPOPT_INSTALL_HINT,
-    GraspNLP,
-    ICubOptimizationTask,
-    NlpSettings,
-    initial_guess,
-    parse_object,
-)
+from graspgmm.generation.multistart import distinct_optima, initial_guess
+from graspgmm.generation.nlp import IPOPT_INSTALL_HINT, GraspNLP, NlpSettings
+from graspgmm.generation.optimization import ICubOptimizationTask, parse_object
 from graspgmm.hands.icub import ICubHand
 from graspgmm.superquadric import cuboid, cylinder
 
@@ -152,8 +147,6 @@ def test_check_rejects_interpenetrating_fingers():
 
 def test_distinct_optima_count_symmetric_copies_once():
     from scipy.spatial.transform import Rotation
-
-    from graspgmm.generation.optimization import distinct_optima
 
     obj = cylinder()
     rng = np.random.default_rng(0)

@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 import trimesh
 
+from graspgmm import quality
 from graspgmm.hands import barrett_hand
 from graspgmm.objects import load_object, object_from_mesh
 from graspgmm.quality import ferrari_canny_l1
+from graspgmm.sim.judge import Criteria, close_and_judge
 from graspgmm.sim.scene import Scene, SimulationError
 
 DOWN = np.array([1.0, 0, 0, 0])
@@ -59,6 +61,42 @@ def test_close_on_sphere_is_a_force_closure_grasp(hand, sphere_scene):
     sphere_scene.close_fingers()
     sphere_scene.place(np.r_[0, 0, 0.085, DOWN], hand.pregrasp_joints([0.0]))
     np.testing.assert_array_equal(sphere_scene.close_fingers(), q)
+
+
+def test_the_judge_closes_scores_and_rejects_as_asked(hand, sphere_scene):
+    obj = sphere_scene.obj
+    crit = Criteria(
+        mu=quality.DEFAULT_MU,
+        contact_model=quality.DEFAULT_CONTACT_MODEL,
+        patch_radius=quality.DEFAULT_PATCH_RADIUS,
+        merge_radius=0.005,
+        max_penetration=1e-4,
+    )
+    q0 = hand.pregrasp_joints([0.0])
+    pose = np.r_[0, 0, 0.085, DOWN]
+    j = close_and_judge(sphere_scene, pose, q0, crit)
+    c = sphere_scene.contacts(merge_radius=crit.merge_radius)
+    np.testing.assert_array_equal(j.pose, pose)
+    np.testing.assert_array_equal(j.points, c.points)
+    np.testing.assert_array_equal(j.joint_angles, sphere_scene.joint_angles())
+    assert j.clearance > 0
+    assert j.epsilon == ferrari_canny_l1(
+        c.points,
+        c.normals,
+        obj.center_of_mass,
+        obj.characteristic_radius,
+        mu=crit.mu,
+        contact_model=crit.contact_model,
+        patch_radius=crit.patch_radius,
+    )
+    assert j.epsilon > 0
+    # A penetrating placement: judged (negative clearance) unless asked to reject it.
+    deep = np.r_[0, 0, 0.04, DOWN]
+    assert close_and_judge(sphere_scene, deep, q0, crit, reject_penetrating=True) is None
+    assert close_and_judge(sphere_scene, deep, q0, crit).clearance < -0.005
+    # The approach backs off to contact; the pose it closed at is reported.
+    j = close_and_judge(sphere_scene, deep, q0, crit, approach=True)
+    assert j.pose[2] > 0.05 and j.pose[6] >= 0 and j.clearance < -0.005
 
 
 def test_closing_does_not_jump_through_thin_parts(hand):

@@ -23,7 +23,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from graspgmm.hands.base import Hand
-from graspgmm.hands.kinematics import KinematicTree, UrdfJoint, _origin, _parse_floats
+from graspgmm.hands.kinematics import KinematicTree, UrdfJoint, origin_transform, parse_floats
 from graspgmm.objects import GraspObject, convex_decomposition
 
 __all__ = [
@@ -152,9 +152,8 @@ def _thin_hull(points: np.ndarray, keep: np.ndarray, max_vertices: int) -> np.nd
     *inside* the original one (its vertices are a subset): it trades containment for a
     bounded vertex count on the real-time path. On the iCub links the original vertices end
     up at most 0.45 mm outside it (tests/test_geometry_export.py measures it); for object
-    hulls see :data:`MAX_OBJECT_HULL_VERTICES`. Alternatives measured on the object hulls
-    (swaps, seeding along spread directions, decimation, drop-and-re-add passes) were worse
-    or gained little for their cost (docs/geometry-format.md).
+    hulls see :data:`MAX_OBJECT_HULL_VERTICES`; docs/geometry-format.md compares it with
+    other thinning rules.
     """
     from scipy.spatial import ConvexHull, QhullError
 
@@ -224,7 +223,7 @@ def _link_collisions(hand: Hand, tree: KinematicTree) -> dict[str, list[np.ndarr
                 raise GeometryError(f"{hand.urdf_path}: {what} has no geometry")
             if shape.tag == "box":
                 pts = _box_points(
-                    _parse_floats(shape.get("size"), 3, [np.nan] * 3, f"{what} box size")
+                    parse_floats(shape.get("size"), 3, [np.nan] * 3, f"{what} box size")
                 )
             elif shape.tag == "cylinder":
                 pts = _cylinder_points(
@@ -240,7 +239,7 @@ def _link_collisions(hand: Hand, tree: KinematicTree) -> dict[str, list[np.ndarr
                 raise GeometryError(f"{hand.urdf_path}: {what}: unsupported <{shape.tag}>")
             if not np.all(np.isfinite(pts)):
                 raise GeometryError(f"{hand.urdf_path}: {what}: missing or bad dimensions")
-            hulls.append(_apply(_origin(ce.find("origin"), what), pts))
+            hulls.append(_apply(origin_transform(ce.find("origin"), what), pts))
         out[name] = hulls
     return out
 
@@ -252,9 +251,9 @@ def _icub_pads(hand: Hand) -> dict[str, np.ndarray]:
     """The iCub module's fingertip contact points by link (empty for other hands)."""
     if hand.name != "icub":
         return {}
-    from graspgmm.hands.icub import _cached_icub
+    from graspgmm.hands.icub import shared_icub
 
-    return {pad.link: np.asarray(pad.point, dtype=float) for pad in _cached_icub().pads}
+    return {pad.link: np.asarray(pad.point, dtype=float) for pad in shared_icub().pads}
 
 
 def _fingertip_point(hulls: list[np.ndarray]) -> np.ndarray:
@@ -460,7 +459,7 @@ def export_geometry(
             hulls.append(_floats(pts))
         link_entries.append({"name": name, "hulls": hulls})
 
-    # Palm pose in the root frame at the zero configuration, as Scene._setup measures it.
+    # Palm pose in the root frame at the zero configuration, as the PyBullet scene measures it.
     t_root_palmlink = tree.link_transforms(np.zeros(len(tree.joint_names)))[
         tree.link_index[hand.palm_link]
     ]

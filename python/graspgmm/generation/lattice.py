@@ -28,6 +28,7 @@ from graspgmm import quality
 from graspgmm.dataset import GraspRecord
 from graspgmm.hands import get_hand
 from graspgmm.objects import GraspObject, load_object
+from graspgmm.sim.judge import Criteria, close_and_judge
 
 __all__ = ["Lattice", "LatticeTask", "build_lattice"]
 
@@ -259,6 +260,17 @@ class LatticeTask:
         return self._lattice
 
     @property
+    def criteria(self) -> Criteria:
+        """The judge's criteria: this task's contact model and thresholds."""
+        return Criteria(
+            mu=self.mu,
+            contact_model=self.contact_model,
+            patch_radius=self.patch_radius,
+            merge_radius=self.merge_radius,
+            max_penetration=self.max_penetration,
+        )
+
+    @property
     def scene(self):
         if self._scene is None:
             from graspgmm.sim.scene import Scene
@@ -288,39 +300,24 @@ class LatticeTask:
     def evaluate(self, i: int, rng: np.random.Generator) -> list[GraspRecord]:
         """Evaluate candidate ``i``: a list with its record when force-closure, else empty."""
         pose, outputs = self.candidate(i, rng)
-        scene, obj = self.scene, self.object
-        q0 = self.hand.pregrasp_joints(outputs)
-        if self.approach:
-            scene.place(pose, q0, margin=self.max_penetration)
-            if scene.approach() is None:
-                return []
-            pose = scene.palm_pose()
-            pose = pose if pose[6] >= 0 else np.r_[pose[:3], -pose[3:]]
-        elif scene.place(pose, q0, margin=self.max_penetration) < -self.max_penetration:
-            return []
-        q = scene.close_fingers()
-        c = scene.contacts(merge_radius=self.merge_radius)
-        if len(c) < 2:
-            return []
-        eps = quality.ferrari_canny_l1(
-            c.points,
-            c.normals,
-            obj.center_of_mass,
-            obj.characteristic_radius,
-            mu=self.mu,
-            contact_model=self.contact_model,
-            patch_radius=self.patch_radius,
+        j = close_and_judge(
+            self.scene,
+            pose,
+            self.hand.pregrasp_joints(outputs),
+            self.criteria,
+            approach=self.approach,
+            reject_penetrating=True,
         )
-        if eps <= 0:
+        if j is None or len(j.points) < 2 or j.epsilon <= 0:
             return []
         return [
             GraspRecord(
-                hand_pose=pose,
+                hand_pose=j.pose,
                 joints=outputs,
-                joint_angles=q,
-                contact_points=c.points,
-                contact_normals=c.normals,
-                epsilon=eps,
-                quality_q=quality.paper_quality_q(c.points, obj.center_of_mass),
+                joint_angles=j.joint_angles,
+                contact_points=j.points,
+                contact_normals=j.normals,
+                epsilon=j.epsilon,
+                quality_q=quality.paper_quality_q(j.points, self.object.center_of_mass),
             )
         ]

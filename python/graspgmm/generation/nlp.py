@@ -44,13 +44,12 @@ from graspgmm.hands.icub import FINGERTIP_LINKS, OUTPUT_JOINTS, ICubHand
 from graspgmm.superquadric import Superquadric
 
 __all__ = [
-    "GraspNLP",
     "IPOPT_INSTALL_HINT",
+    "GraspNLP",
     "IpoptMissingError",
     "NlpSettings",
-    "distinct_optima",
+    "cross",
     "import_cyipopt",
-    "initial_guess",
     "quat_to_matrix",
 ]
 
@@ -128,12 +127,10 @@ class NlpSettings:
         IPOPT ``acceptable_tol``.
     acceptable_iter : int
         IPOPT ``acceptable_iter``: this many acceptable iterations in a row stop the solve
-        (IPOPT's default 15; 2 cut the median solve time by about 10 % against 5 with as
-        many verified grasps on 30 cylinder starts).
+        (IPOPT's default is 15; 2 saves time without losing verified grasps).
     position_scale : float
         IPOPT variable scaling of the palm position (user scaling; 1 = none). 30 makes
-        a 3 cm move one unit, like a radian of a joint or a newton; it cut the median
-        iteration count by a third.
+        a 3 cm move one unit, like a radian of a joint or a newton, which shortens solves.
     hessian : {"bfgs", "lbfgs"}
         The Lagrangian Hessian IPOPT uses: ``"bfgs"``, a dense damped-BFGS estimate
         updated here from the analytic gradients (:meth:`GraspNLP.hessian`), or
@@ -144,26 +141,18 @@ class NlpSettings:
         largest constraint violation) has not once been at most ``x`` by iteration ``k``:
         :meth:`GraspNLP.intermediate` returns False, IPOPT ends with status 5
         (``User_Requested_Stop``) and the result says ``stalled``. ``()`` disables it.
-        Default ``((40, 1.0), (100, 0.01))``, from per-iteration traces of 400 starts per
-        object (docs/icub-generation.md): of the starts that end verified, 99 % have been
-        at ``inf_pr <= 1`` by iteration 36 and at ``<= 0.01`` by iteration 93, while most
-        starts that run to ``max_iter`` have not. The stops come before the median solve
-        ends, so they lower the all-starts median; a lower ``max_iter`` would not, short of
-        cutting the slow verified solves. On 1,500 starts (seed 0) they stopped 337
-        (cylinder) and 420 (cuboid) starts, cost 18 of 1,013 and 8 of 886 verified grasps,
-        and brought the all-starts CPU median from 0.267 to 0.214 s and from 0.390 to
-        0.240 s. CLI: ``--stall-checks``.
+        The default ``((40, 1.0), (100, 0.01))`` lets through nearly every start that ends
+        verified and stops most of those that would run to ``max_iter``
+        (docs/icub-generation.md). CLI: ``--stall-checks``.
     ipopt_options : tuple of (str, value)
         Further IPOPT options.
     palm_cone_deg : float or None
         Not in the paper. When set, the palm stays within this angle (deg) of its
         starting direction from the object's centre, so that each start yields the
         optimum of its own region of the space rather than falling into the few deepest
-        basins (with it off, the 1,013 cylinder grasps of 1,500 starts are 14 distinct
-        optima modulo the axis symmetry, :func:`distinct_optima`). Measured on the first
-        200 starts at 25 deg: cylinder 29 distinct optima among 128 verified grasps against
-        12 among 141, cuboid 73 among 104 against 41 among 114 (docs/icub-generation.md);
-        off by default, to keep the paper's formulation. CLI: ``--palm-cone-deg``.
+        basins: more distinct optima (:func:`~graspgmm.generation.multistart.distinct_optima`)
+        per verified grasp (docs/icub-generation.md). Off by default, to keep the paper's
+        formulation. CLI: ``--palm-cone-deg``.
     """
 
     mu: float = 1.0
@@ -225,8 +214,8 @@ def _quat_matrix_derivatives(q: np.ndarray) -> np.ndarray:
     )
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis (..., 3); much faster than np.cross on small arrays."""
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis, shapes (..., 3); faster than np.cross on small arrays."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
@@ -470,7 +459,7 @@ class GraspNLP:
         sq = np.sqrt(ft2 + self._cone_delta**2)
         cone = self._mu_eff * fn - sq
         fbal = forces.sum(axis=0) + load
-        tbal = (_cross(xo_c, forces).sum(axis=0) + _cross(self.obj.center_of_mass, load)) / self._r
+        tbal = (cross(xo_c, forces).sum(axis=0) + cross(self.obj.center_of_mass, load)) / self._r
         values = np.concatenate([fn, cone, fbal, tbal])
         if not want:
             return values, None
@@ -525,7 +514,7 @@ class GraspNLP:
         g_c, dg_c, hg_c = self.obj.radial_hessian(xo_c)
 
         # joint torques tau_k = sum_j f_j . (A v_jk), v_jk = a_k x (c_j - o_k) (root frame)
-        v = _cross(axes[None], xr_c[:, None, :] - origins[None]) * self._pad_mask[..., None]
+        v = cross(axes[None], xr_c[:, None, :] - origins[None]) * self._pad_mask[..., None]
         av = np.einsum("ij,nkj->nki", a_rot, v)  # av[j, k] = A v_jk, shape (3, 8, 3)
         tau = np.einsum("nki,ni->k", av, f)
 
@@ -601,8 +590,8 @@ class GraspNLP:
         c = xr_c[tj]
         fr = f @ a_rot  # forces in the root frame, (3, 3)
         ck = c - origins[tk]
-        dv_prox = _cross(_cross(axes[tl], axes[tk]), ck) + _cross(axes[tk], _cross(axes[tl], ck))
-        dv_dist = _cross(axes[tk], _cross(axes[tl], c - origins[tl]))
+        dv_prox = cross(cross(axes[tl], axes[tk]), ck) + cross(axes[tk], cross(axes[tl], ck))
+        dv_dist = cross(axes[tk], cross(axes[tl], c - origins[tl]))
         dv = np.where(tprox[:, None], dv_prox, dv_dist)
         dtau_dth = np.zeros((8, 8))
         np.add.at(dtau_dth, (tk, tl), np.einsum("ni,ni->n", fr[tj], dv))
@@ -626,10 +615,10 @@ class GraspNLP:
         sy = np.add.reduceat((wdg[:, :, None] * st["y_s"][:, None, :]).reshape(-1, 9), gs)
         js[:, X_QUATERNION] = sy @ drq.reshape(4, 9).T
         gr = wdg @ a_rot
-        mg = np.add.reduceat(_cross(st["xr_s"], gr), gs)
+        mg = np.add.reduceat(cross(st["xr_s"], gr), gs)
         sg = np.add.reduceat(gr, gs)
         js[:, X_JOINTS] = (
-            mg @ axes.T - np.einsum("ki,gki->gk", axes, _cross(origins[None], sg[:, None, :]))
+            mg @ axes.T - np.einsum("ki,gki->gk", axes, cross(origins[None], sg[:, None, :]))
         ) * self._group_mask
         st["jac"] = np.concatenate([jm[self._small_nz], js[self._sample_nz]])
         if self._n_spread:
@@ -826,142 +815,3 @@ class GraspNLP:
             "normals": ev["normals"].copy(),
             "tau": ev["tau"].copy(),
         }
-
-
-def initial_guess(
-    hand: ICubHand, obj: Superquadric, rng: np.random.Generator, settings: NlpSettings | None = None
-) -> np.ndarray:
-    """A random initial condition spread over the space around the object.
-
-    The palm faces the object from a uniformly random direction ``u`` at 1-4 cm from the
-    surface point along ``u`` (palm z = -u) with a uniformly random roll; joints uniform
-    in the middle 80 % of their ranges; forces share the object's weight and squeeze
-    along ``-u``.
-
-    Parameters
-    ----------
-    hand : ICubHand
-    obj : Superquadric
-    rng : numpy.random.Generator
-    settings : NlpSettings, optional
-
-    Returns
-    -------
-    ndarray, shape (33,)
-    """
-    s = settings or NlpSettings()
-    u = rng.normal(size=3)
-    u /= np.linalg.norm(u)
-    surface = obj.project(u * obj.characteristic_radius)
-    pos = surface + u * rng.uniform(0.01, 0.04)
-    z = -u
-    a = rng.normal(size=3)
-    x_axis = a - (a @ z) * z
-    x_axis /= np.linalg.norm(x_axis)
-    rot = np.column_stack([x_axis, _cross(z, x_axis), z])
-    quat = _matrix_to_quat(rot)
-    lo, hi = hand.lower, hand.upper
-    theta = lo + (hi - lo) * rng.uniform(0.1, 0.9, size=len(lo))
-    w = s.gravity * obj.mass
-    forces = np.tile([0.0, 0.0, w / 3.0], 3) + np.concatenate([-0.5 * u] * 3)
-    internal = np.zeros(9)
-    return np.concatenate([pos, quat, theta, forces, internal])
-
-
-def _canonical_under_symmetry(
-    hand_pose: np.ndarray, obj: Superquadric
-) -> tuple[np.ndarray, np.ndarray]:
-    """Palm positions (N, 3) and rotations (N, 3, 3) moved by the object's own rotations.
-
-    A superquadric is symmetric under half turns about its three axes; with ``a1 == a2``
-    and ``eps2 == 1`` (round section) also under any turn about z. Each grasp is replaced
-    by its image with the palm position at azimuth 0 (round) or with ``x, y >= 0``, and
-    (round) ``z >= 0``, so that symmetric copies of one grasp coincide. Reflections are not
-    used: the hand is chiral.
-    """
-    from scipy.spatial.transform import Rotation
-
-    pos = np.array(hand_pose[:, :3], dtype=float) - obj.center_of_mass
-    rot = Rotation.from_quat(hand_pose[:, 3:]).as_matrix()
-    n = len(pos)
-    g = np.tile(np.eye(3), (n, 1, 1))
-    if np.isclose(obj.a1, obj.a2) and np.isclose(obj.eps2, 1.0):
-        az = np.arctan2(pos[:, 1], pos[:, 0])
-        g = Rotation.from_rotvec(np.outer(-az, [0.0, 0.0, 1.0])).as_matrix()
-        flip = (g @ pos[:, :, None])[:, 2, 0] < 0
-        g[flip] = np.diag([1.0, -1.0, -1.0]) @ g[flip]  # half turn about x
-    else:
-        x_neg, y_neg = pos[:, 0] < 0, pos[:, 1] < 0
-        g[x_neg & y_neg] = np.diag([-1.0, -1.0, 1.0])  # half turn about z
-        g[x_neg & ~y_neg] = np.diag([-1.0, 1.0, -1.0])  # about y
-        g[~x_neg & y_neg] = np.diag([1.0, -1.0, -1.0])  # about x
-    return (g @ pos[:, :, None])[:, :, 0], g @ rot
-
-
-def distinct_optima(
-    hand_pose: np.ndarray,
-    joints: np.ndarray,
-    obj: Superquadric | None = None,
-    *,
-    position_tol: float = 0.01,
-    angle_tol_deg: float = 15.0,
-    joint_tol: float = 0.1,
-) -> np.ndarray:
-    """Cluster grasps into distinct optima by pose and joint distance.
-
-    Greedy leader clustering in input order: a grasp joins the first cluster whose leader
-    is within ``position_tol`` (m) in palm position, ``angle_tol_deg`` in palm rotation and
-    ``joint_tol`` (rad) in every joint, else it leads a new cluster. With ``obj`` the poses
-    are first moved by the object's symmetries (:func:`_canonical_under_symmetry`), so that
-    copies of one grasp about a cylinder's axis count once.
-
-    Parameters
-    ----------
-    hand_pose : ndarray, shape (N, 7)
-    joints : ndarray, shape (N, n_out)
-    obj : Superquadric, optional
-    position_tol, angle_tol_deg, joint_tol : float
-
-    Returns
-    -------
-    ndarray of int, shape (N,)
-        Cluster label of each grasp; ``labels.max() + 1`` distinct optima.
-    """
-    from scipy.spatial.transform import Rotation
-
-    hand_pose = np.asarray(hand_pose, dtype=float)
-    joints = np.asarray(joints, dtype=float)
-    if obj is None:
-        pos = hand_pose[:, :3]
-        rot = Rotation.from_quat(hand_pose[:, 3:]).as_matrix()
-    else:
-        pos, rot = _canonical_under_symmetry(hand_pose, obj)
-    cos_tol = np.cos(np.deg2rad(angle_tol_deg))
-    labels = np.full(len(pos), -1)
-    leaders: list[int] = []
-    for i in range(len(pos)):
-        if leaders:
-            li = np.array(leaders)
-            # cos of the relative rotation angle: (trace(Ra^T Rb) - 1) / 2
-            cos_ang = (np.einsum("kij,ij->k", rot[li], rot[i]) - 1.0) / 2.0
-            near = (
-                (np.linalg.norm(pos[li] - pos[i], axis=1) <= position_tol)
-                & (cos_ang >= cos_tol)
-                & (np.abs(joints[li] - joints[i]).max(axis=1) <= joint_tol)
-            )
-            hit = np.flatnonzero(near)
-            if len(hit):
-                labels[i] = labels[li[hit[0]]]
-                continue
-        labels[i] = len(leaders)
-        leaders.append(i)
-    return labels
-
-
-def _matrix_to_quat(r: np.ndarray) -> np.ndarray:
-    """Quaternion (x, y, z, w) with ``w >= 0`` of a rotation matrix (3, 3)."""
-    from scipy.spatial.transform import Rotation
-
-    q = Rotation.from_matrix(r).as_quat()
-    return q if q[3] >= 0 else -q
-

@@ -8,15 +8,15 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from graspgmm.generation.multistart import initial_guess
 from graspgmm.generation.nlp import (
+    X_JOINTS,
     X_POSITION,
     X_QUATERNION,
-    X_JOINTS,
     GraspNLP,
     IpoptMissingError,
     NlpSettings,
     import_cyipopt,
-    initial_guess,
 )
 from graspgmm.hands.icub import FINGERTIP_LINKS, OUTPUT_JOINTS, ICubHand
 from graspgmm.superquadric import Superquadric
@@ -61,9 +61,8 @@ class CheckLimits:
         Deepest allowed interpenetration of two finger links (m), by PyBullet's
         ``getClosestPoints`` between the hand's own links. Parent-child pairs are not
         asked (they share a joint), nor pairs with the palm: PyBullet collides the URDF's
-        concave palm mesh as its convex hull, which covers the finger roots (the palm's
-        hull overlapped the index medial link by 2-3 mm in every grasp checked, and at
-        mid-range joints).
+        concave palm mesh as its convex hull, which covers the finger roots at ordinary
+        joint angles.
     """
 
     max_penetration: float = 0.001
@@ -117,9 +116,9 @@ class ICubOptimizationTask:
     def hand(self) -> ICubHand:
         """The iCub hand (built on first use, per process)."""
         if self._hand is None:
-            from graspgmm.hands.icub import _cached_icub
+            from graspgmm.hands.icub import shared_icub
 
-            self._hand = _cached_icub()
+            self._hand = shared_icub()
         return self._hand
 
     @property
@@ -131,7 +130,7 @@ class ICubOptimizationTask:
 
     @property
     def scene(self):
-        """The shared PyBullet :class:`~graspgmm.simulation.Scene` with the object's mesh."""
+        """The shared PyBullet :class:`~graspgmm.sim.scene.Scene` with the object's mesh."""
         if self._scene is None:
             from graspgmm.objects import object_from_mesh
             from graspgmm.sim.scene import Scene
@@ -191,7 +190,6 @@ class ICubOptimizationTask:
         # Scene adds PyBullet's collision margins back, so these are geometric distances.
         dist = scene.link_distances(margin=0.01, hull=True)
         penetration = max(0.0, -min(dist.values())) if dist else 0.0
-        # link name -> PyBullet index, from the scene (an adapter: Scene has no public map)
         link_index = scene.link_indices
         points, gaps = [], []
         for link in FINGERTIP_LINKS:
@@ -206,7 +204,7 @@ class ICubOptimizationTask:
         points = np.array(points)
         gaps = np.array(gaps)
         # finger-finger interpenetration (not parent-child, not with the palm's hull)
-        palm = scene._link_name[-1]
+        palm = scene.base_link
         own = [d for pair, d in scene.self_distances(0.002).items() if palm not in pair]
         finger_pen = max(0.0, -min(own)) if own else 0.0
         ok_geom = (
@@ -333,4 +331,3 @@ def generate_icub(args) -> int:
         f"({len(ds) / args.candidates:.1%}){median} -> {args.out}"
     )
     return 0
-

@@ -2,7 +2,7 @@
 
 A hand is described by data, not by simulator code: :class:`Hand` holds the URDF path, the
 joint limits, the palm frame, which joints the grasp model outputs, the pre-grasp values of the
-remaining joints, and a closing program per finger. :mod:`graspgmm.simulation` executes the
+remaining joints, and a closing program per finger. :mod:`graspgmm.sim.scene` executes the
 closing program kinematically in PyBullet; the Rust core later reads the same URDF for its
 collision hulls and kinematic chain. The Barrett hand (:mod:`graspgmm.hands.barrett`), the iCub
 hand and a user's own URDF hand are all instances of :class:`Hand`.

@@ -50,6 +50,7 @@ __all__ = [
     "ICubHand",
     "icub_hand",
     "icub_models_dir",
+    "shared_icub",
 ]
 
 #: The paper's 8 dimensions, in this order in every joint vector of the model.
@@ -344,13 +345,14 @@ class ICubHand:
 
 
 @functools.lru_cache(maxsize=1)
-def _cached_icub() -> ICubHand:
+def shared_icub() -> ICubHand:
+    """The iCub model, built once per process (parsing its URDF and meshes is slow)."""
     return ICubHand()
 
 
 def icub_hand() -> Hand:
     """The iCub hand as a generic :class:`~graspgmm.hands.base.Hand` (registered as "icub")."""
-    return _cached_icub().hand
+    return shared_icub().hand
 
 
 def _register() -> None:

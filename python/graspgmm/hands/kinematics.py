@@ -25,6 +25,8 @@ __all__ = [
     "LinkMesh",
     "UrdfJoint",
     "UrdfParseError",
+    "origin_transform",
+    "parse_floats",
     "rpy_to_matrix",
     "transform",
 ]
@@ -73,7 +75,14 @@ def _axis_angle_matrices(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return np.eye(3)[None] + s * k[None] + (1.0 - c) * (k @ k)[None]
 
 
-def _parse_floats(text: str | None, n: int, default: Sequence[float], what: str) -> np.ndarray:
+def parse_floats(text: str | None, n: int, default: Sequence[float], what: str) -> np.ndarray:
+    """``n`` numbers from a URDF attribute such as ``xyz="0 0 0.1"``; ``default`` when absent.
+
+    Raises
+    ------
+    UrdfParseError
+        Naming ``what`` when the text is not ``n`` numbers.
+    """
     if text is None:
         return np.asarray(default, dtype=float)
     try:
@@ -85,11 +94,18 @@ def _parse_floats(text: str | None, n: int, default: Sequence[float], what: str)
     return values
 
 
-def _origin(elem: ET.Element | None, what: str) -> np.ndarray:
+def origin_transform(elem: ET.Element | None, what: str) -> np.ndarray:
+    """The 4x4 transform of a URDF ``<origin xyz=".." rpy=".."/>`` element (identity if None).
+
+    Raises
+    ------
+    UrdfParseError
+        Naming ``what`` when ``xyz`` or ``rpy`` is not three numbers.
+    """
     if elem is None:
         return np.eye(4)
-    xyz = _parse_floats(elem.get("xyz"), 3, (0.0, 0.0, 0.0), f"{what} origin xyz")
-    rpy = _parse_floats(elem.get("rpy"), 3, (0.0, 0.0, 0.0), f"{what} origin rpy")
+    xyz = parse_floats(elem.get("xyz"), 3, (0.0, 0.0, 0.0), f"{what} origin xyz")
+    rpy = parse_floats(elem.get("rpy"), 3, (0.0, 0.0, 0.0), f"{what} origin rpy")
     return transform(rpy_to_matrix(rpy), xyz)
 
 
@@ -249,13 +265,13 @@ class KinematicTree:
                     me = ve.find("geometry/mesh")
                     if me is None:
                         continue
-                    scale = _parse_floats(me.get("scale"), 3, (1.0, 1.0, 1.0), "mesh scale")
+                    scale = parse_floats(me.get("scale"), 3, (1.0, 1.0, 1.0), "mesh scale")
                     meshes[kind].append(
                         LinkMesh(
                             link=le.get("name", ""),
                             filename=resolve(me.get("filename", "")),
                             scale=scale,
-                            origin=_origin(ve.find("origin"), f"link {le.get('name')}"),
+                            origin=origin_transform(ve.find("origin"), f"link {le.get('name')}"),
                         )
                     )
         joints: list[UrdfJoint] = []
@@ -268,7 +284,7 @@ class KinematicTree:
             child = je.find("child")
             if parent is None or child is None:
                 raise UrdfParseError(f"{path}: joint {name!r} lacks <parent> or <child>")
-            axis = _parse_floats(
+            axis = parse_floats(
                 je.find("axis").get("xyz") if je.find("axis") is not None else None,
                 3,
                 (1.0, 0.0, 0.0),
@@ -301,7 +317,7 @@ class KinematicTree:
                     type=jtype,
                     parent=parent.get("link", ""),
                     child=child.get("link", ""),
-                    origin=_origin(je.find("origin"), f"joint {name}"),
+                    origin=origin_transform(je.find("origin"), f"joint {name}"),
                     axis=axis / norm if norm > 0 else axis,
                     lower=lower,
                     upper=upper,

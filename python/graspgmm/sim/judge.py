@@ -1,4 +1,7 @@
 """The judge: place the open hand, close the fingers, collect contacts and score the grasp.
+
+:func:`close_and_judge` is the one procedure; the generators keep a candidate by it and
+:class:`Executor` judges a planner's grasp by it, so both apply the same criteria.
 """
 
 from __future__ import annotations
@@ -6,18 +9,26 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 
-from graspgmm.scenario import ExecutorSpec
+from graspgmm import quality
+from graspgmm.scenario import DEFAULT_MAX_PENETRATION, ExecutorSpec
 from graspgmm.sim.lift import LiftTest
 
 __all__ = [
+    "DEFAULT_MAX_PENETRATION",
+    "EXEC_COLUMNS",
     "EXEC_FIELDS",
+    "Criteria",
     "Executor",
+    "Judgement",
+    "close_and_judge",
+    "execute_all",
+    "passes_criteria",
 ]
 
-DEFAULT_MAX_PENETRATION = 1e-3
 _CHUNK = 25  # executions per worker task: small enough for a smooth bar, large for low overhead
 #: Fields of one execution, in :meth:`Executor.execute_many`'s column order.
 EXEC_FIELDS = (
@@ -29,6 +40,121 @@ EXEC_FIELDS = (
     "contacts",
     "lift",
 )
+
+
+@dataclass(frozen=True)
+class Criteria:
+    """How a closed grasp is scored.
+
+    Attributes
+    ----------
+    mu, contact_model, patch_radius : float, str, float
+        Friction and contact model of the epsilon (see :mod:`graspgmm.quality`).
+    merge_radius : float
+        Contact points of one link closer than this (m) are one contact
+        (see :meth:`Scene.contacts <graspgmm.sim.scene.Scene.contacts>`).
+    max_penetration : float
+        Penetration (m) of the open hand that still counts as collision-free; also the
+        clearance query's margin.
+    """
+
+    mu: float
+    contact_model: str
+    patch_radius: float
+    merge_radius: float
+    max_penetration: float
+
+
+@dataclass(frozen=True)
+class Judgement:
+    """What :func:`close_and_judge` measured.
+
+    Attributes
+    ----------
+    pose : ndarray, shape (7,)
+        Palm pose the fingers closed at (after the approach, when asked for; w >= 0 then).
+    clearance : float
+        Clearance of the placed open hand (m, negative: penetration depth), before any approach.
+    joint_angles : ndarray, shape (n_all,)
+        Joints after closing.
+    points, normals : ndarray, shape (n_c, 3)
+        Contacts after merging, and their normals into the object.
+    epsilon : float
+        Ferrari-Canny epsilon of the contacts; 0 with fewer than two.
+    """
+
+    pose: np.ndarray
+    clearance: float
+    joint_angles: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    epsilon: float
+
+
+def close_and_judge(
+    scene,
+    pose: np.ndarray,
+    pregrasp_joints: np.ndarray,
+    criteria: Criteria,
+    *,
+    approach: bool = False,
+    reject_penetrating: bool = False,
+    surface=None,
+) -> Judgement | None:
+    """Place the open hand, close the fingers until contact, and score the contacts.
+
+    Parameters
+    ----------
+    scene : graspgmm.sim.scene.Scene
+    pose : ndarray, shape (7,)
+        Palm pose in the object frame.
+    pregrasp_joints : ndarray, shape (n_all,)
+        The open hand's joints (:meth:`Hand.pregrasp_joints`).
+    criteria : Criteria
+    approach : bool
+        Before closing, move the open hand along its approach direction until it touches the
+        object (:meth:`Scene.approach`).
+    reject_penetrating : bool
+        Stop before closing when the open hand penetrates deeper than
+        ``criteria.max_penetration``: a generator discards such a candidate unseen.
+    surface : optional
+        An object with ``normals(points)`` (outward, shape (n, 3)), e.g. a
+        :class:`~graspgmm.superquadric.Superquadric`, whose exact normals replace
+        Bullet's. Bullet's normal on a tessellated hull is off by up to several degrees at
+        rounded edges, enough to flip a grasp whose contacts sit at the rim of their cones.
+
+    Returns
+    -------
+    Judgement or None
+        None when the grasp was stopped before closing: no free pose for the approach, or a
+        penetrating placement with ``reject_penetrating``.
+    """
+    clearance = scene.place(pose, pregrasp_joints, margin=criteria.max_penetration)
+    if approach:
+        if scene.approach() is None:
+            return None
+        pose = scene.palm_pose()
+        pose = pose if pose[6] >= 0 else np.r_[pose[:3], -pose[3:]]
+    elif reject_penetrating and clearance < -criteria.max_penetration:
+        return None
+    q = scene.close_fingers()
+    c = scene.contacts(merge_radius=criteria.merge_radius)
+    normals = c.normals
+    if surface is not None and len(c):
+        normals = -surface.normals(c.points)
+    eps = 0.0
+    if len(c) >= 2:
+        obj = scene.obj
+        eps = quality.ferrari_canny_l1(
+            c.points,
+            normals,
+            obj.center_of_mass,
+            obj.characteristic_radius,
+            mu=criteria.mu,
+            contact_model=criteria.contact_model,
+            patch_radius=criteria.patch_radius,
+        )
+    return Judgement(pose, float(clearance), q, c.points, normals, eps)
 
 
 class Executor:
@@ -53,6 +179,13 @@ class Executor:
         convex = spec.superquadric is not None
         self.scene = Scene(self.hand, self.obj, object_collision="convex" if convex else "mesh")
         self.out_lo, self.out_hi = self.hand.output_limits()
+        self.criteria = Criteria(
+            mu=spec.mu,
+            contact_model=spec.contact_model,
+            patch_radius=spec.patch_radius,
+            merge_radius=spec.merge_radius,
+            max_penetration=spec.max_penetration,
+        )
         self._lift: LiftTest | None = None
 
     @property
@@ -84,9 +217,6 @@ class Executor:
         joint_angles : ndarray, shape (n_all,)
             Joints after closing.
         """
-        from graspgmm import quality
-
-        s, scene, obj = self.spec, self.scene, self.obj
         pose = np.asarray(pose, dtype=float)
         outputs = np.asarray(outputs, dtype=float).reshape(-1)
         n_all = len(self.hand.joints)
@@ -98,36 +228,18 @@ class Executor:
             np.all(outputs >= self.out_lo - 1e-9) and np.all(outputs <= self.out_hi + 1e-9)
         )
         q0 = self.hand.pregrasp_joints(np.clip(outputs, self.out_lo, self.out_hi))
-        clearance = scene.place(pose, q0, margin=s.max_penetration)
-        q = scene.close_fingers()
+        j = close_and_judge(self.scene, pose, q0, self.criteria, surface=self.surface)
+        q, clearance, eps = j.joint_angles, j.clearance, j.epsilon
         feasible &= bool(
             np.all(q >= self.hand.lower - 1e-9) and np.all(q <= self.hand.upper + 1e-9)
         )
-        c = scene.contacts(merge_radius=s.merge_radius)
-        eps = 0.0
-        normals = c.normals
-        if self.surface is not None and len(c):
-            # The superquadric's own normals, as its generator verified them: Bullet's normal on
-            # the tessellated hull is off by up to several degrees at the rounded edges and
-            # corners, enough to flip a grasp whose contacts sit at the rim of their cones.
-            normals = -self.surface.normals(c.points)
-        if len(c) >= 2:
-            eps = quality.ferrari_canny_l1(
-                c.points,
-                normals,
-                obj.center_of_mass,
-                obj.characteristic_radius,
-                mu=s.mu,
-                contact_model=s.contact_model,
-                patch_radius=s.patch_radius,
-            )
         res = {
             "feasible": feasible,
-            "collision_free": bool(clearance >= -s.max_penetration),
+            "collision_free": bool(clearance >= -self.criteria.max_penetration),
             "force_closure": bool(eps > 0),
             "clearance": float(clearance),
             "epsilon": float(eps),
-            "contacts": len(c),
+            "contacts": len(j.points),
             "lift": np.nan,
         }
         if lift:
@@ -214,10 +326,28 @@ def execute_all(
     return np.concatenate(out, axis=0)
 
 
-_COL = {k: i for i, k in enumerate(EXEC_FIELDS)}
+#: Column of each of the :data:`EXEC_FIELDS` in :func:`execute_all`'s rows.
+EXEC_COLUMNS = {k: i for i, k in enumerate(EXEC_FIELDS)}
 
 
-def _success(r: np.ndarray) -> np.ndarray:
-    """Rows of :func:`execute_all` that pass all three criteria, shape (N,) bool."""
-    return (r[:, 0] > 0) & (r[:, 1] > 0) & (r[:, 2] > 0)
+def passes_criteria(rows: np.ndarray) -> np.ndarray:
+    """Rows of :func:`execute_all` that pass all three criteria.
 
+    Parameters
+    ----------
+    rows : ndarray, shape (N, len(EXEC_FIELDS) + n_all)
+
+    Returns
+    -------
+    ndarray, shape (N,), bool
+    """
+    c = EXEC_COLUMNS
+    return (
+        (rows[:, c["feasible"]] > 0)
+        & (rows[:, c["collision_free"]] > 0)
+        & (rows[:, c["force_closure"]] > 0)
+    )
+
+
+# Old names, until evaluation and selection import the public ones.
+_COL, _success = EXEC_COLUMNS, passes_criteria

@@ -1,15 +1,17 @@
-"""The lift test: the grasped object becomes a free body and the hand lifts it.
-"""
+"""The lift test: the grasped object becomes a free body and the hand lifts it."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from graspgmm.scenario import DEFAULT_LIFT_MASS
-from graspgmm.sim.scene import Scene
+
+if TYPE_CHECKING:  # the scene imports PyBullet, which prints a banner on import
+    from graspgmm.sim.scene import Scene
 
 DEFAULT_LIFT_SQUEEZE = 0.05
 #: Contact stiffness (N/m) and damping (N s/m) of every hand link and the lift test's free
@@ -39,9 +41,8 @@ def _eroded(hull, d: float):
 
 
 #: Largest distance (m) of the object's hull vertices outside the free body's hull in the lift
-#: test. Bullet's convex-hull support mapping visits every vertex, so a fine mesh's hull (8,066
-#: vertices for the iCub superquadrics) made a simulated step cost about 1 ms; at 0.1 mm
-#: qhull keeps about 800 of them, well inside the 1 mm collision margin of the hand's links.
+#: test. Bullet's support mapping visits every vertex of a hull, so a fine mesh's hull makes
+#: each step slow; 0.1 mm keeps a tenth of the vertices, well inside the links' 1 mm margin.
 LIFT_HULL_TOLERANCE = 1e-4
 
 
@@ -79,8 +80,8 @@ def free_object_hulls(
     if erode is not None:
         hulls = [_eroded(h, erode) for h in hulls]
         if convex:
-            # Moving the planes in splits every vertex where more than three facets meet
-            # (800 vertices became 3,170 on the iCub superquadrics): coarsen once more.
+            # Moving the planes in splits every vertex where more than three facets meet:
+            # coarsen once more.
             hulls = [coarse_hull(h, LIFT_HULL_TOLERANCE) for h in hulls]
     return hulls
 
@@ -153,45 +154,50 @@ def free_object_body(
 class LiftTest:
     """A physical lift test of the scene's grasp (not in the paper).
 
-    The object becomes a free rigid body of mass ``mass`` (its convex hull when the mesh is
-    convex to 1%, else its CoACD decomposition, as one compound shape), friction ``mu`` (the
-    dataset's), torsional friction ``spinning_friction`` (N m per N: a fingertip pad's;
-    at least ``2/3 mu a`` with a soft-finger model) and rolling friction
-    ``rolling_friction`` (m); the hand's links get the same values, and Bullet combines the
-    torsional and rolling friction of two bodies as ``s_a mu_b + s_b mu_a`` (twice these values
-    at mu = 1). Contacts are compliant, like a fingertip's rubber or silicone pad: every hand
-    link and the object have contact stiffness ``contact_stiffness`` (N/m) and damping
-    ``contact_damping`` (N s/m), which Bullet puts in series (half the stiffness, twice the
-    damping per contact: about 1 mm of pad compression at 15 N); None keeps PyBullet's rigid
-    contacts. PyBullet pads the hand's mesh links by a 1 mm collision
-    margin that cannot be removed from a multibody's links, so the free body has no margin
-    and its hulls are eroded by the hand links' largest margin: it starts touching, not
-    1-2 mm inside the fingers (which kicked it out). The hand's base stays fixed; every
-    finger joint is position-controlled towards ``squeeze`` rad past its closed angle at
-    most ``max_velocity`` rad/s (spread joints: held) with at most ``max_torque`` (N m, and
-    the URDF's effort limit), so finger torques are bounded. Every hand link gets principal
-    moments of inertia of at least ``link_inertia`` (kg m², a geared finger's reflected
-    motor inertia) and no joint damping: with the iCub URDF's 1e-6 kg m² links, the
-    iterative contact solver did not converge (blocked motors applied a tenth of their
-    bound) and PyBullet's explicit joint damping (1 N m s/rad) swung joints between their
-    torque bounds. PyBullet steps at ``dt`` (1 kHz, 100 solver iterations; not with
-    ``numSubSteps``, which bounds a motor's impulse per substep and so multiplies every
-    finger's torque bound by the number of substeps). The squeeze
-    settles for ``settle`` s without gravity; then gravity (9.81 m/s²) acts along +x, -x,
-    +y, -y, +z, -z in turn, ``seconds`` each, without release. The grasp holds when after
-    every phase the object is less than ``max_shift`` (m) and ``max_angle_deg`` from its
-    settled pose. The parameters and the replay measurements behind them:
-    docs/evaluation.md (lift test).
+    The object becomes a free rigid body (its convex hull when the mesh is convex to 1%, else
+    its CoACD decomposition), the fingers squeeze it without gravity, then gravity acts along
+    +x, -x, +y, -y, +z, -z in turn with the hand's base fixed. The grasp holds when after every
+    phase the object is within ``max_shift`` and ``max_angle_deg`` of its settled pose. Each
+    test builds a fresh world (:meth:`present`): Bullet's solver order depends on earlier
+    steps, so in a shared world a grasp's verdict would depend on the tests run before it.
+    The measurements behind the defaults: docs/evaluation.md (lift test).
 
-    Every test runs in a world of its own, built afresh (:meth:`present`): the test's own
-    PyBullet client is reset, the hand loaded at the scene's palm pose and joints, and the
-    free object created. A grasp's verdict is then a function of the grasp alone. In one world
-    shared by successive tests it was not: Bullet's contact solver works through the contacts
-    in the order its broadphase keeps them, and that order depends on every earlier step, so
-    the same grasp settled differently after other tests (by tenths of a millimetre and degree
-    per phase), and marginal grasps held or fell depending on which worker had run which tests
-    before. The kinematic scene is not touched. Building the world costs about 50 ms for the
-    iCub hand (loading its meshes) and 2 ms for the Barrett hand, against 1-3 s of stepping.
+    Parameters
+    ----------
+    scene : Scene
+        The kinematic scene whose hand pose the test copies; it is not changed.
+    spec : ExecutorSpec
+        Gives the friction ``mu`` and the contact model.
+    mass : float
+        Object mass (kg).
+    squeeze : float
+        Closing joints are driven this far (rad) past their closed angle; spread joints hold.
+    max_shift, max_angle_deg : float
+        Largest motion (m, degrees) of the object in any gravity phase that still holds.
+    seconds, dt : float
+        Duration of each gravity phase and the step (s). 1 kHz with 100 solver iterations:
+        mesh-on-mesh grasps drift at PyBullet's 240 Hz. Not ``numSubSteps``, which would
+        multiply every motor's torque bound by the number of substeps.
+    max_torque, max_velocity : float
+        Motor bounds of each finger joint (N m, also capped by the URDF's effort; rad/s).
+    settle : float
+        Squeeze time without gravity (s) before the phases.
+    link_inertia : float
+        Least principal moment of inertia of every hand link (kg m², a geared finger's
+        reflected motor inertia); joint damping is removed. With the iCub URDF's tiny
+        inertias the contact solver does not converge.
+    spinning_friction, rolling_friction : float
+        Torsional (N m per N, at least ``2/3 mu a`` with soft contacts) and rolling (m)
+        friction of the object and the hand's links.
+    contact_stiffness, contact_damping : float or None, float
+        Compliant contacts (N/m, N s/m) of the hand's links and the object, like a
+        fingertip's pad; None keeps PyBullet's rigid contacts.
+
+    Notes
+    -----
+    PyBullet pads the hand's mesh links by a 1 mm margin that a multibody's links cannot
+    drop, so the free body has no margin and its hulls are eroded by the largest link
+    margin: it starts touching the fingers, not inside them.
     """
 
     def __init__(
@@ -249,7 +255,10 @@ class LiftTest:
             pb.disconnect(self.cid)
             raise
         self.effort = np.array(
-            [pb.getJointInfo(self.hand_id, j, physicsClientId=self.cid)[10] for j in self.joint_indices]
+            [
+                pb.getJointInfo(self.hand_id, j, physicsClientId=self.cid)[10]
+                for j in self.joint_indices
+            ]
         )
         self.effort[self.effort <= 0] = self.max_torque
         self.effort = np.minimum(self.effort, self.max_torque)
@@ -345,4 +354,3 @@ class LiftTest:
             if not (shift < self.max_shift and angle < self.max_angle):
                 return False
         return True
-

@@ -19,7 +19,7 @@ The object's hull is an extra static body that takes part in no collision (filte
 has no visual. Every distance is read through :meth:`Scene.closest_points`, which adds back the
 collision margins PyBullet pads meshes with (1 mm per mesh shape), so distances are geometric.
 A caller that wants a free, dynamic object (a lift test) creates its own body in
-``scene._cid`` and keeps using :meth:`Scene.contacts` etc. only for the static one.
+``scene.client`` and keeps using :meth:`Scene.contacts` etc. only for the static one.
 """
 
 from __future__ import annotations
@@ -379,6 +379,11 @@ class Scene:
     def link_indices(self) -> dict[str, int]:
         """PyBullet link index of each hand link by name (the base link is -1)."""
         return dict(self._link_index)
+
+    @property
+    def base_link(self) -> str:
+        """Name of the hand's URDF base link (PyBullet link index -1)."""
+        return self._link_name[-1]
 
     @property
     def hull_slack(self) -> float:
