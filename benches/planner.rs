@@ -1,12 +1,14 @@
-//! Criterion benchmarks of the planner's query path at the sizes of Table I, plus a per-call
-//! latency distribution (median, p99, p99.9, max) that criterion's summary does not give.
+//! Criterion benchmarks of the planner's query path at the sizes of Table I, of batch planning
+//! on all cores, plus a per-call latency distribution (median, p99, p99.9, max) that criterion's
+//! summary does not give.
 //!
 //! Run: `cargo bench -p gmm-core --bench planner` (add `-- --quick` for a short run).
 
 use std::hint::black_box;
 use std::time::Instant;
 
-use criterion::{criterion_group, BenchmarkId, Criterion};
+use criterion::{criterion_group, BenchmarkId, Criterion, Throughput};
+use gmm_core::batch::{plan_batch, GraspBatch};
 use gmm_core::synthetic::{random_pose_model, SplitMix64};
 use gmm_core::{OrientationEncoding, Planner, Workspace};
 
@@ -130,6 +132,23 @@ fn bench_plan(c: &mut Criterion) {
     group.finish();
 }
 
+/// `plan_batch` on rayon's global pool (all cores): half inside, half projected queries.
+fn bench_batch(c: &mut Criterion) {
+    const N: usize = 10_000;
+    let object = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+    let mut group = c.benchmark_group("plan_batch");
+    group.throughput(Throughput::Elements(N as u64));
+    for case in cases() {
+        let mixed = case.inside.iter().zip(&case.outside).flat_map(|(a, b)| [a, b]);
+        let hands: Vec<f64> = mixed.cycle().take(N).flatten().copied().collect();
+        let mut out = GraspBatch::new();
+        group.bench_function(BenchmarkId::new(case.name, N), |b| {
+            b.iter(|| black_box(plan_batch(&case.planner, black_box(&hands), &object, &mut out)))
+        });
+    }
+    group.finish();
+}
+
 /// Times single calls one by one and prints the distribution; criterion reports means/medians of
 /// batches, but a controller cares about the tail.
 fn latency_distribution() {
@@ -162,7 +181,7 @@ fn latency_distribution() {
     }
 }
 
-criterion_group!(benches, bench_plan);
+criterion_group!(benches, bench_plan, bench_batch);
 
 fn main() {
     latency_distribution();

@@ -37,7 +37,16 @@ def test_save_load_is_exact(model: graspgmm.GmmModel, tmp_path) -> None:
     np.testing.assert_array_equal(back.covariances, model.covariances)
     assert graspgmm.GmmModel.from_json(model.to_json()) == model
     doc = json.loads(path.read_text())
-    assert doc["schema_version"] == graspgmm.SCHEMA_VERSION
+    assert doc["schema_version"] == graspgmm.SCHEMA_VERSION == 2
+
+
+def test_a_previous_format_is_refused_with_what_to_do(model: graspgmm.GmmModel, tmp_path) -> None:
+    doc = json.loads(model.to_json())
+    doc["schema_version"] = 1
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(graspgmm.ModelError, match="schema_version 1 .*refit the dataset"):
+        graspgmm.GmmModel.load(path)
 
 
 def test_metadata_extras_survive(tmp_path) -> None:

@@ -1,5 +1,5 @@
-//! Plan-time geometry: forward kinematics of the hand and parry distance queries between its link
-//! hulls and the object's hulls.
+//! Plan-time clearance: parry's GJK/EPA distance queries between the hand's link hulls, placed by
+//! its kinematic chain ([`crate::kinematics`]), and the object's hulls ([`crate::hull`]).
 //!
 //! [`HandObjectGeometry`] is compiled once from a model's [`GeometrySpec`]; a query then runs in a
 //! caller-owned [`CheckWorkspace`] (link poses, a GJK simplex and an EPA whose buffers are grown
@@ -9,239 +9,15 @@
 //! boxes (object frame) come within the clearance horizon; only such pairs run GJK, and only
 //! penetrating pairs run EPA. Clearances beyond the horizon are reported as the horizon.
 
-use parry3d_f64::math::{Pose, Rotation, Vector};
+use parry3d_f64::math::{Pose, Vector};
 use parry3d_f64::query::epa::EPA;
 use parry3d_f64::query::gjk::{self, ConstantPoint, CsoPoint, GJKResult, VoronoiSimplex};
-use parry3d_f64::shape::{Ball, ConvexPolyhedron, SupportMap};
+use parry3d_f64::shape::{Ball, SupportMap};
 
 use crate::error::ModelError;
-use crate::geometry::{GeometrySpec, JointKind, JointValue};
-
-/// Whether the points span a volume: the farthest point from the plane through three spread-out
-/// points must be off it by more than 1e-9 of the set's extent.
-fn spans_volume(v: &[Vector]) -> bool {
-    let Some(&a) = v.first() else { return false };
-    let far = |score: &dyn Fn(Vector) -> f64| {
-        v.iter().copied().fold((a, 0.0), |best, p| {
-            let s = score(p);
-            if s > best.1 {
-                (p, s)
-            } else {
-                best
-            }
-        })
-    };
-    let (b, ab) = far(&|p| (p - a).length());
-    if ab <= 0.0 {
-        return false;
-    }
-    let u = (b - a) / ab;
-    let (c, _) = far(&|p| (p - a).cross(u).length());
-    let n = (c - a).cross(b - a);
-    let Some(n) = n.try_normalize() else { return false };
-    let (_, h) = far(&|p| (p - a).dot(n).abs());
-    h > 1e-9 * ab
-}
-
-/// parry's convex hull of a point set; `None` when the points span no volume.
-pub(crate) fn convex_hull(pts: &[[f64; 3]]) -> Option<ConvexPolyhedron> {
-    let v: Vec<Vector> = pts.iter().map(|p| Vector::new(p[0], p[1], p[2])).collect();
-    if !spans_volume(&v) {
-        return None;
-    }
-    // parry's hull builder panics on some degenerate inputs rather than returning None; a model
-    // file must never take the process down, so the panic is contained here (load time only).
-    std::panic::catch_unwind(|| ConvexPolyhedron::from_convex_hull(&v))
-        .ok()
-        .flatten()
-}
-
-#[inline]
-fn pose_from_array(p: &[f64; 7]) -> Pose {
-    Pose::from_parts(
-        Vector::new(p[0], p[1], p[2]),
-        Rotation::from_xyzw(p[3], p[4], p[5], p[6]).normalize(),
-    )
-}
-
-/// A convex hull whose support function climbs the vertex graph instead of scanning every vertex.
-///
-/// parry's `ConvexPolyhedron` scans all `n` points per support call, and GJK and EPA make tens of
-/// calls per pair: for hulls of 100–160 points that dominated the check. On a convex polytope a
-/// vertex that no neighbour beats along `dir` is the global maximum of `p · dir` (the simplex
-/// method's argument), so climbing from a good start visits a handful of vertices. Each step
-/// strictly increases `p · dir`, so the climb ends after at most `n` steps.
-#[derive(Debug, Clone)]
-struct ClimbingHull {
-    points: Vec<Vector>,
-    /// Neighbours of vertex `i`: `neighbours[offsets[i]..offsets[i + 1]]`.
-    offsets: Vec<u32>,
-    neighbours: Vec<u32>,
-    /// Start vertices: the extreme points along the 26 directions of [`start_cell`]'s cells
-    /// (27 entries; the centre cell is never used).
-    starts: [u32; 27],
-}
-
-/// The cell of `dir` in a 3 × 3 × 3 grid of directions: each coordinate is −1, 0 or 1 as the
-/// component is below −½, within ±½ or above ½ of the largest magnitude, giving cells
-/// `Σ 3^k (c_k + 1)` (never the centre, 13, for a non-zero `dir`).
-#[inline]
-fn start_cell(dir: Vector) -> usize {
-    let h = 0.5 * dir.abs().max_element();
-    let c = |x: f64| (x > h) as usize + (x >= -h) as usize;
-    c(dir.x) + 3 * c(dir.y) + 9 * c(dir.z)
-}
-
-/// Below this many points a plain scan is as fast as climbing.
-const SCAN_BELOW: usize = 16;
-
-impl ClimbingHull {
-    fn new(hull: &ConvexPolyhedron) -> Self {
-        let points = hull.points().to_vec();
-        let n = points.len();
-        let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
-        for e in hull.edges() {
-            let [a, b] = e.vertices;
-            if (a as usize) < n && (b as usize) < n && a != b {
-                adj[a as usize].push(b);
-                adj[b as usize].push(a);
-            }
-        }
-        let mut offsets = Vec::with_capacity(n + 1);
-        let mut neighbours = Vec::new();
-        offsets.push(0);
-        for mut a in adj {
-            a.sort_unstable();
-            a.dedup();
-            neighbours.extend_from_slice(&a);
-            offsets.push(neighbours.len() as u32);
-        }
-        let scan = |dir: Vector| {
-            (0..n)
-                .max_by(|&i, &j| points[i].dot(dir).total_cmp(&points[j].dot(dir)))
-                .unwrap_or(0) as u32
-        };
-        let mut starts = [0u32; 27];
-        for (cell, start) in starts.iter_mut().enumerate() {
-            let c = |k: usize| ((cell / 3usize.pow(k as u32)) % 3) as f64 - 1.0;
-            *start = scan(Vector::new(c(0), c(1), c(2)));
-        }
-        Self {
-            points,
-            offsets,
-            neighbours,
-            starts,
-        }
-    }
-}
-
-impl ClimbingHull {
-    /// The precomputed extreme vertex along the nearest of 26 directions (the cube's faces, edges
-    /// and corners) to `dir`.
-    #[inline]
-    fn start(&self, dir: Vector) -> usize {
-        self.starts[start_cell(dir)] as usize
-    }
-
-    /// Climbs from vertex `from` to a vertex maximizing `p · dir` and returns its index.
-    #[inline]
-    fn climb(&self, from: usize, dir: Vector) -> usize {
-        let pts = &self.points;
-        let mut best = from;
-        let mut best_d = pts[best].dot(dir);
-        loop {
-            let mut next = best;
-            let (lo, hi) = (self.offsets[best] as usize, self.offsets[best + 1] as usize);
-            for &nb in &self.neighbours[lo..hi] {
-                let d = pts[nb as usize].dot(dir);
-                if d > best_d {
-                    best_d = d;
-                    next = nb as usize;
-                }
-            }
-            if next == best {
-                return best;
-            }
-            best = next;
-        }
-    }
-
-    #[inline]
-    fn scan(&self, dir: Vector) -> Vector {
-        let pts = &self.points;
-        let mut best = pts[0];
-        let mut best_d = best.dot(dir);
-        for &p in &pts[1..] {
-            let d = p.dot(dir);
-            if d > best_d {
-                best = p;
-                best_d = d;
-            }
-        }
-        best
-    }
-}
-
-impl SupportMap for ClimbingHull {
-    #[inline]
-    fn local_support_point(&self, dir: Vector) -> Vector {
-        if self.points.len() < SCAN_BELOW {
-            return self.scan(dir);
-        }
-        self.points[self.climb(self.start(dir), dir)]
-    }
-}
-
-/// A [`ClimbingHull`] that starts each climb at the previous call's answer. GJK and EPA ask for
-/// support points along slowly turning directions, so the last vertex is usually the answer or
-/// one step from it. One is made per pair query: the memory is local to that query.
-struct Warm<'a> {
-    hull: &'a ClimbingHull,
-    last: std::cell::Cell<u32>,
-}
-
-impl<'a> Warm<'a> {
-    #[inline]
-    fn new(hull: &'a ClimbingHull) -> Self {
-        Self {
-            hull,
-            last: std::cell::Cell::new(u32::MAX),
-        }
-    }
-}
-
-impl SupportMap for Warm<'_> {
-    #[inline]
-    fn local_support_point(&self, dir: Vector) -> Vector {
-        let h = self.hull;
-        if h.points.len() < SCAN_BELOW {
-            return h.scan(dir);
-        }
-        let last = self.last.get();
-        let from = if last == u32::MAX {
-            h.start(dir)
-        } else {
-            last as usize
-        };
-        let i = h.climb(from, dir);
-        self.last.set(i as u32);
-        h.points[i]
-    }
-}
-
-/// A convex hull and its axis-aligned box in its own frame.
-#[derive(Debug, Clone)]
-struct Hull {
-    shape: ClimbingHull,
-    center: Vector,
-    half: Vector,
-    /// Radius of the ball about `center` that holds the hull.
-    radius: f64,
-    /// The vertex centroid (inside the hull) and its distance to the nearest face plane: the hull
-    /// scaled about `centroid` by `1 − t / inradius` lies inside its erosion by `t`.
-    centroid: Vector,
-    inradius: f64,
-}
+use crate::geometry::GeometrySpec;
+use crate::hull::{Hull, Warm};
+use crate::kinematics::KinematicChain;
 
 /// A hull scaled about an interior point: `support(d) = c + s (support_hull(d) − c)`.
 struct Scaled<'a, S> {
@@ -261,60 +37,10 @@ impl<S: SupportMap> SupportMap for Scaled<'_, S> {
 /// placement's depth is known to exceed the deepest level whose eroded hull still intersects.
 const DEPTH_LEVELS: [f64; 3] = [1.0, 4.0, 16.0];
 
-impl Hull {
-    fn new(field: &str, pts: &[[f64; 3]]) -> Result<Self, ModelError> {
-        let hull = convex_hull(pts).ok_or_else(|| ModelError::Geometry {
-            field: field.into(),
-            reason: "the points are coplanar or degenerate (no volume)".into(),
-        })?;
-        let aabb = hull.local_aabb();
-        let center = aabb.center();
-        let radius = hull
-            .points()
-            .iter()
-            .map(|p| (*p - center).length())
-            .fold(0.0, f64::max);
-        let pts = hull.points();
-        let centroid = pts.iter().fold(Vector::ZERO, |a, &p| a + p) / pts.len() as f64;
-        let ids = hull.vertices_adj_to_face();
-        let inradius = hull
-            .faces()
-            .iter()
-            .map(|f| {
-                f.normal
-                    .dot(pts[ids[f.first_vertex_or_edge as usize] as usize] - centroid)
-            })
-            .fold(f64::INFINITY, f64::min)
-            .max(0.0);
-        Ok(Self {
-            center,
-            half: aabb.half_extents(),
-            radius,
-            centroid,
-            inradius,
-            shape: ClimbingHull::new(&hull),
-        })
-    }
-}
-
-#[derive(Debug, Clone)]
-struct Joint {
-    kind: JointKind,
-    parent: usize,
-    child: usize,
-    origin: Pose,
-    axis: Vector,
-    lower: f64,
-    upper: f64,
-    value: JointValue,
-}
-
 /// A hand's chain and hulls and an object's hulls, compiled for queries.
 #[derive(Debug, Clone)]
 pub struct HandObjectGeometry {
-    root_in_palm: Pose,
-    n_links: usize,
-    joints: Vec<Joint>,
+    chain: KinematicChain,
     /// `(link, hull)` for every link hull.
     link_hulls: Vec<(usize, Hull)>,
     object: Vec<Hull>,
@@ -369,8 +95,8 @@ impl CheckWorkspace {
     /// Scratch memory sized for `geometry`.
     pub fn new(geometry: &HandObjectGeometry) -> Self {
         let mut ws = Self {
-            values: vec![0.0; geometry.joints.len()],
-            links: vec![Pose::IDENTITY; geometry.n_links],
+            values: vec![0.0; geometry.chain.n_joints()],
+            links: vec![Pose::IDENTITY; geometry.chain.n_links()],
             fingertips: vec![0.0; geometry.fingertips.len()],
             simplex: VoronoiSimplex::new(),
             erosion_simplex: VoronoiSimplex::new(),
@@ -403,8 +129,8 @@ impl CheckWorkspace {
     /// Whether this workspace was made for `geometry` (same numbers of joints, links, fingertips).
     #[inline]
     pub fn fits(&self, geometry: &HandObjectGeometry) -> bool {
-        self.values.len() == geometry.joints.len()
-            && self.links.len() == geometry.n_links
+        self.values.len() == geometry.chain.n_joints()
+            && self.links.len() == geometry.chain.n_links()
             && self.fingertips.len() == geometry.fingertips.len()
     }
 
@@ -492,20 +218,6 @@ impl HandObjectGeometry {
     /// Compiles a validated spec. Errors with [`ModelError::Geometry`] when a hull has no volume.
     pub fn new(spec: &GeometrySpec) -> Result<Self, ModelError> {
         let h = &spec.hand;
-        let joints = h
-            .joints
-            .iter()
-            .map(|j| Joint {
-                kind: j.kind,
-                parent: j.parent,
-                child: j.child,
-                origin: pose_from_array(&j.origin),
-                axis: Vector::new(j.axis[0], j.axis[1], j.axis[2]),
-                lower: j.lower,
-                upper: j.upper,
-                value: j.value,
-            })
-            .collect();
         let mut link_hulls = Vec::new();
         for (i, l) in h.links.iter().enumerate() {
             for (k, pts) in l.hulls.iter().enumerate() {
@@ -528,9 +240,7 @@ impl HandObjectGeometry {
             hi = hi.max(o.center + o.half);
         }
         Ok(Self {
-            root_in_palm: pose_from_array(&h.root_in_palm),
-            n_links: h.links.len(),
-            joints,
+            chain: KinematicChain::new(h),
             link_hulls,
             object,
             object_center: (lo + hi) * 0.5,
@@ -548,7 +258,7 @@ impl HandObjectGeometry {
     /// Number of links of the chain.
     #[inline]
     pub fn n_links(&self) -> usize {
-        self.n_links
+        self.chain.n_links()
     }
     /// Link names, in link order.
     pub fn link_names(&self) -> &[String] {
@@ -567,48 +277,12 @@ impl HandObjectGeometry {
         self.link_hulls.len()
     }
 
-    /// Joint values for placing the hand: outputs (clamped to the limits), constants, then
-    /// followers from their clamped leaders, each clamped to its own limits.
-    #[inline]
-    fn joint_values(&self, outputs: &[f64], values: &mut [f64]) {
-        for (v, j) in values.iter_mut().zip(&self.joints) {
-            *v = match j.value {
-                JointValue::Output(o) => outputs.get(o).copied().unwrap_or(0.0),
-                JointValue::Constant(c) => c,
-                JointValue::Follow { .. } => 0.0,
-            };
-            if j.kind != JointKind::Fixed {
-                *v = v.clamp(j.lower, j.upper);
-            }
-        }
-        for i in 0..values.len() {
-            let j = &self.joints[i];
-            if let JointValue::Follow { joint, ratio, offset } = j.value {
-                let v = ratio * values[joint] + offset;
-                values[i] = if j.kind == JointKind::Fixed {
-                    v
-                } else {
-                    v.clamp(j.lower, j.upper)
-                };
-            }
-        }
-    }
-
     /// Forward kinematics: link poses in the object frame for the palm at `palm` (object frame)
     /// and the model outputs `outputs`, into `ws.link_poses()`.
     #[inline]
     pub fn link_poses(&self, palm: &Pose, outputs: &[f64], ws: &mut CheckWorkspace) {
         let CheckWorkspace { values, links, .. } = ws;
-        self.joint_values(outputs, values);
-        links[0] = *palm * self.root_in_palm;
-        for (j, &v) in self.joints.iter().zip(values.iter()) {
-            let motion = match j.kind {
-                JointKind::Revolute => Pose::from_rotation(Rotation::from_axis_angle(j.axis, v)),
-                JointKind::Prismatic => Pose::from_translation(j.axis * v),
-                JointKind::Fixed => Pose::IDENTITY,
-            };
-            links[j.child] = links[j.parent] * j.origin * motion;
-        }
+        self.chain.link_poses(palm, outputs, values, links);
     }
 
     /// Smallest signed distance between any link hull and the object at the link poses in `ws`
@@ -790,59 +464,9 @@ impl HandObjectGeometry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::{FingertipSpec, HandSpec, JointSpec, LinkSpec, ObjectSpec};
-
-    fn cube(c: [f64; 3], h: f64) -> Vec<[f64; 3]> {
-        let mut v = Vec::new();
-        for sx in [-1.0, 1.0] {
-            for sy in [-1.0, 1.0] {
-                for sz in [-1.0, 1.0] {
-                    v.push([c[0] + sx * h, c[1] + sy * h, c[2] + sz * h]);
-                }
-            }
-        }
-        v
-    }
-
-    /// A one-finger "hand": a 2 cm palm cube and a 1 cm fingertip cube on a revolute joint.
-    fn spec() -> GeometrySpec {
-        GeometrySpec {
-            hand: HandSpec {
-                name: "toy".into(),
-                root_in_palm: [0.0, 0.0, -0.01, 0.0, 0.0, 0.0, 1.0],
-                links: vec![
-                    LinkSpec {
-                        name: "palm".into(),
-                        hulls: vec![cube([0.0; 3], 0.01)],
-                    },
-                    LinkSpec {
-                        name: "tip".into(),
-                        hulls: vec![cube([0.05, 0.0, 0.0], 0.005)],
-                    },
-                ],
-                joints: vec![JointSpec {
-                    name: "j".into(),
-                    kind: JointKind::Revolute,
-                    parent: 0,
-                    child: 1,
-                    origin: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
-                    axis: [0.0, 0.0, 1.0],
-                    lower: -1.0,
-                    upper: 1.0,
-                    value: JointValue::Output(0),
-                }],
-                fingertips: vec![FingertipSpec {
-                    name: "tip".into(),
-                    link: 1,
-                    point: [0.055, 0.0, 0.0],
-                }],
-            },
-            object: ObjectSpec {
-                name: "cube".into(),
-                hulls: vec![cube([0.0, 0.0, 0.1], 0.05)],
-            },
-        }
-    }
+    use crate::geometry::fixtures::toy_spec as spec;
+    use crate::hull::ellipsoid_points;
+    use parry3d_f64::math::Rotation;
 
     #[test]
     fn clearance_of_separated_and_penetrating_cubes() {
@@ -883,77 +507,6 @@ mod tests {
             } else {
                 assert!(c < -1e-3, "depth {d} beyond the tolerance must collide: {c}");
             }
-        }
-    }
-
-    #[test]
-    fn joint_turns_the_fingertip() {
-        let mut s = spec();
-        s.validate(1, None).unwrap();
-        let g = HandObjectGeometry::new(&s).unwrap();
-        let mut ws = CheckWorkspace::new(&g);
-        g.link_poses(&Pose::IDENTITY, &[std::f64::consts::FRAC_PI_2], &mut ws);
-        // Clamped to the upper limit of 1 rad.
-        let t = ws.link_poses()[1].transform_point(Vector::new(0.05, 0.0, 0.0));
-        assert!((t.x - 0.05 * 1f64.cos()).abs() < 1e-12 && (t.y - 0.05 * 1f64.sin()).abs() < 1e-12);
-        assert!((t.z + 0.01).abs() < 1e-12);
-    }
-
-    #[test]
-    fn climbing_support_equals_a_full_scan() {
-        let mut rng = crate::synthetic::SplitMix64::new(3);
-        // Points on an ellipsoid (all hull vertices) and inside it (not).
-        let pts: Vec<[f64; 3]> = (0..400)
-            .map(|i| {
-                let v = [rng.normal(), rng.normal(), rng.normal()];
-                let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-                let r = if i % 2 == 0 { 1.0 } else { 0.5 * rng.uniform() };
-                [0.05 * r * v[0] / n, 0.03 * r * v[1] / n, 0.02 * r * v[2] / n]
-            })
-            .collect();
-        let hull = convex_hull(&pts).unwrap();
-        let climbing = ClimbingHull::new(&hull);
-        for _ in 0..2000 {
-            let d = Vector::new(rng.normal(), rng.normal(), rng.normal());
-            let scan = hull.local_support_point(d).dot(d);
-            let climb = climbing.local_support_point(d).dot(d);
-            assert!((scan - climb).abs() <= 1e-15, "{scan} vs {climb}");
-        }
-    }
-
-    /// Points on and inside an ellipsoid with half axes `a` (every other one a hull vertex).
-    fn ellipsoid_points(rng: &mut crate::synthetic::SplitMix64, n: usize, a: [f64; 3]) -> Vec<[f64; 3]> {
-        (0..n)
-            .map(|i| {
-                let v = [rng.normal(), rng.normal(), rng.normal()];
-                let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-                let r = if i % 2 == 0 { 1.0 } else { 0.5 * rng.uniform() };
-                [
-                    a[0] * r * v[0] / len,
-                    a[1] * r * v[1] / len,
-                    a[2] * r * v[2] / len,
-                ]
-            })
-            .collect()
-    }
-
-    #[test]
-    fn warm_climbing_equals_a_full_scan_from_any_previous_vertex() {
-        let mut rng = crate::synthetic::SplitMix64::new(5);
-        let hull = convex_hull(&ellipsoid_points(&mut rng, 300, [0.04, 0.02, 0.03])).unwrap();
-        let climbing = ClimbingHull::new(&hull);
-        let warm = Warm::new(&climbing);
-        // Directions that jump (random) and that turn slowly (GJK's pattern), interleaved.
-        let mut d = Vector::X;
-        for i in 0..4000 {
-            d = if i % 3 == 0 {
-                Vector::new(rng.normal(), rng.normal(), rng.normal())
-            } else {
-                (d + 0.05 * Vector::new(rng.normal(), rng.normal(), rng.normal())).normalize()
-            };
-            let scan = hull.local_support_point(d).dot(d);
-            let climb = warm.local_support_point(d).dot(d);
-            assert!((scan - climb).abs() <= 1e-15, "{scan} vs {climb}");
         }
     }
 
@@ -1015,13 +568,5 @@ mod tests {
             intersecting > 500 && levels.iter().all(|&n| n > 20),
             "{intersecting} {levels:?}"
         );
-    }
-
-    #[test]
-    fn degenerate_hull_is_an_error() {
-        let mut s = spec();
-        s.object.hulls[0] = vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]];
-        let e = s.validate(1, None).unwrap_err().to_string();
-        assert!(e.contains("geometry.object.hulls[0]"), "{e}");
     }
 }

@@ -13,7 +13,9 @@ use crate::QUATERNION_NORM_TOLERANCE;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GeometrySpec {
+    /// The hand's chain, link hulls and fingertips.
     pub hand: HandSpec,
+    /// The object's hulls.
     pub object: ObjectSpec,
 }
 
@@ -29,6 +31,7 @@ pub struct HandSpec {
     pub links: Vec<LinkSpec>,
     /// In topological order.
     pub joints: Vec<JointSpec>,
+    /// Points whose distance to the object a check reports; none by default.
     #[serde(default)]
     pub fingertips: Vec<FingertipSpec>,
 }
@@ -37,7 +40,10 @@ pub struct HandSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LinkSpec {
+    /// Link name (the URDF's).
     pub name: String,
+    /// Convex hulls, each at least 4 points `(x, y, z)` spanning a volume; none for a link that
+    /// cannot touch the object.
     #[serde(default)]
     pub hulls: Vec<Vec<[f64; 3]>>,
 }
@@ -46,8 +52,11 @@ pub struct LinkSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum JointKind {
+    /// Turns the child about `axis` by the joint value (rad).
     Revolute,
+    /// Moves the child along `axis` by the joint value (m).
     Prismatic,
+    /// Does not move: the child stays at `origin`.
     Fixed,
 }
 
@@ -59,7 +68,14 @@ pub enum JointValue {
     /// A fixed pre-grasp value.
     Constant(f64),
     /// `ratio · value(joint) + offset`, where `joint` is an `output` or `constant` joint.
-    Follow { joint: usize, ratio: f64, offset: f64 },
+    Follow {
+        /// Index of the leading joint (an `output` or `constant` joint).
+        joint: usize,
+        /// Factor on the leader's value.
+        ratio: f64,
+        /// Added after the factor.
+        offset: f64,
+    },
 }
 
 // `{"follow": j, "ratio": r, "offset": o}` is a flat object, not `{"follow": {...}}`: serde's
@@ -83,18 +99,26 @@ struct JointValueWire {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JointSpec {
+    /// Joint name (the URDF's).
     pub name: String,
+    /// How the joint moves its child.
     pub kind: JointKind,
+    /// Index of the parent link: the root or an earlier joint's child.
     pub parent: usize,
+    /// Index of the child link, placed by this joint only.
     pub child: usize,
     /// Child frame in the parent frame at value 0.
     pub origin: [f64; 7],
+    /// Axis of motion in the child frame, normalized by validation; `z` by default.
     #[serde(default = "default_axis")]
     pub axis: [f64; 3],
+    /// Lower limit: values are clamped into `lower..=upper` (not for fixed joints).
     #[serde(default)]
     pub lower: f64,
+    /// Upper limit.
     #[serde(default)]
     pub upper: f64,
+    /// Where the joint's value comes from.
     #[serde(with = "joint_value_wire")]
     pub value: JointValue,
 }
@@ -148,8 +172,11 @@ mod joint_value_wire {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FingertipSpec {
+    /// Fingertip name.
     pub name: String,
+    /// Index of the link it sits on.
     pub link: usize,
+    /// The point in that link's frame (m).
     pub point: [f64; 3],
 }
 
@@ -157,7 +184,9 @@ pub struct FingertipSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectSpec {
+    /// Object name.
     pub name: String,
+    /// Convex hulls in the object frame, at least one, each at least 4 points spanning a volume.
     pub hulls: Vec<Vec<[f64; 3]>>,
 }
 
@@ -214,7 +243,7 @@ fn check_hull(field: &str, pts: &[[f64; 3]]) -> Result<(), ModelError> {
     for p in pts {
         finite(field, p)?;
     }
-    if crate::collision::convex_hull(pts).is_none() {
+    if crate::hull::convex_hull(pts).is_none() {
         return Err(err(field, "the points are coplanar or degenerate (no volume)"));
     }
     Ok(())
@@ -340,5 +369,76 @@ impl GeometrySpec {
             check_hull(&format!("geometry.object.hulls[{j}]"), hull)?;
         }
         Ok(())
+    }
+}
+
+/// Small geometry sections for the tests of the modules that compile them.
+#[cfg(test)]
+pub(crate) mod fixtures {
+    use super::*;
+
+    pub(crate) fn cube(c: [f64; 3], h: f64) -> Vec<[f64; 3]> {
+        let mut v = Vec::new();
+        for sx in [-1.0, 1.0] {
+            for sy in [-1.0, 1.0] {
+                for sz in [-1.0, 1.0] {
+                    v.push([c[0] + sx * h, c[1] + sy * h, c[2] + sz * h]);
+                }
+            }
+        }
+        v
+    }
+
+    /// A one-finger "hand": a 2 cm palm cube and a 1 cm fingertip cube on a revolute joint.
+    pub(crate) fn toy_spec() -> GeometrySpec {
+        GeometrySpec {
+            hand: HandSpec {
+                name: "toy".into(),
+                root_in_palm: [0.0, 0.0, -0.01, 0.0, 0.0, 0.0, 1.0],
+                links: vec![
+                    LinkSpec {
+                        name: "palm".into(),
+                        hulls: vec![cube([0.0; 3], 0.01)],
+                    },
+                    LinkSpec {
+                        name: "tip".into(),
+                        hulls: vec![cube([0.05, 0.0, 0.0], 0.005)],
+                    },
+                ],
+                joints: vec![JointSpec {
+                    name: "j".into(),
+                    kind: JointKind::Revolute,
+                    parent: 0,
+                    child: 1,
+                    origin: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                    axis: [0.0, 0.0, 1.0],
+                    lower: -1.0,
+                    upper: 1.0,
+                    value: JointValue::Output(0),
+                }],
+                fingertips: vec![FingertipSpec {
+                    name: "tip".into(),
+                    link: 1,
+                    point: [0.055, 0.0, 0.0],
+                }],
+            },
+            object: ObjectSpec {
+                name: "cube".into(),
+                hulls: vec![cube([0.0, 0.0, 0.1], 0.05)],
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fixtures::toy_spec;
+
+    #[test]
+    fn degenerate_hull_is_an_error() {
+        let mut s = toy_spec();
+        s.object.hulls[0] = vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]];
+        let e = s.validate(1, None).unwrap_err().to_string();
+        assert!(e.contains("geometry.object.hulls[0]"), "{e}");
     }
 }

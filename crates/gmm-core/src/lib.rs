@@ -33,24 +33,30 @@
 //!
 //! The crate knows nothing of Python; the `pygrasp` crate binds it.
 
+#![warn(missing_docs)]
+
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+pub mod batch;
 pub mod collision;
 pub mod control_loop;
 pub mod encoding;
 pub mod error;
 mod fastmath;
 pub mod geometry;
+mod hull;
+mod kinematics;
 mod linalg;
 pub mod model;
 pub mod planner;
 pub mod synthetic;
 
+pub use batch::{plan_batch, time_plans, GraspBatch};
 pub use collision::{CheckWorkspace, HandObjectGeometry};
 pub use encoding::{
     pose_from_slice, pose_to_array, OrientationEncoding, MAX_POSITION, QUATERNION_NORM_TOLERANCE,
 };
-pub use error::{ConfigError, ModelError, PlannerError, QueryError};
+pub use error::{BatchError, ConfigError, ModelError, PlannerError, QueryError};
 pub use geometry::GeometrySpec;
 pub use model::{
     GmmModel, Metadata, Normalization, MAX_MEAN, MAX_MODEL_BYTES, MAX_SCALE, MIN_SCALE, SCHEMA_VERSION,

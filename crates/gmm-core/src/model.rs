@@ -11,8 +11,9 @@ use crate::error::ModelError;
 use crate::geometry::GeometrySpec;
 use crate::linalg;
 
-/// The schema version this build writes and reads.
-pub const SCHEMA_VERSION: u32 = 1;
+/// The schema version this build writes and reads. Version 1 files (models fitted before the
+/// selection by simulated success recorded its rounds and intervals) are refused: refit them.
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Relative tolerance on `|Σ_ij − Σ_ji|` before a covariance counts as asymmetric.
 const SYMMETRY_TOLERANCE: f64 = 1e-8;
@@ -793,6 +794,13 @@ mod tests {
             matches!(e, ModelError::UnsupportedSchema { found: 99, .. }),
             "{e}"
         );
+        // The previous format is refused with what to do about it.
+        let e = tweak(|v| v["schema_version"] = Value::from(1)).unwrap_err();
+        assert!(
+            matches!(e, ModelError::UnsupportedSchema { found: 1, supported: 2 }),
+            "{e}"
+        );
+        assert!(e.to_string().contains("refit the dataset with `graspgmm fit`"), "{e}");
         let e = tweak(|v| v["orientation_encoding"] = Value::from("quaternion")).unwrap_err();
         assert!(e.to_string().contains("orientation_encoding"), "{e}");
         let e = GmmModel::from_json("{ not json").unwrap_err();

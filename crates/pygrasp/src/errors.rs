@@ -73,6 +73,11 @@ pub fn query_error(e: CoreQueryError) -> PyErr {
     QueryError::new_err(e.to_string())
 }
 
+/// Maps a batch error, raised as QueryError; a failed row's message starts with `row i: `.
+pub fn batch_error(e: gmm_core::BatchError) -> PyErr {
+    QueryError::new_err(e.to_string())
+}
+
 /// A shape or type problem with an argument, raised as QueryError.
 pub fn bad_argument(message: String) -> PyErr {
     QueryError::new_err(message)

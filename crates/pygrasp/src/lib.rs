@@ -1,6 +1,7 @@
 //! `graspgmm._core`: Python bindings of gmm-core. One file per core module; the logic lives in
 //! the core, this crate only converts arguments, maps errors and releases the GIL in batch calls.
 
+mod batch;
 mod control_loop;
 mod convert;
 mod encoding;
@@ -30,7 +31,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::PyGmmModel>()?;
     m.add_class::<planner::PyPlanner>()?;
     m.add_class::<planner::PyGrasp>()?;
-    m.add_class::<planner::PyGraspBatch>()?;
+    m.add_class::<batch::PyGraspBatch>()?;
     m.add_function(wrap_pyfunction!(control_loop::run_control_loop, m)?)?;
     m.add_function(wrap_pyfunction!(encoding::encode_orientation, m)?)?;
     m.add_function(wrap_pyfunction!(encoding::decode_orientation, m)?)?;

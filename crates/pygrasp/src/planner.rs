@@ -1,21 +1,21 @@
-//! `graspgmm.Planner`, `graspgmm.Grasp` and `graspgmm.GraspBatch`.
+//! `graspgmm.Planner` and `graspgmm.Grasp`.
 
 use std::sync::{Arc, Mutex, MutexGuard};
 
+use gmm_core::batch::{self, GraspBatch};
 use gmm_core::{
-    pose_from_slice, CheckOutcome, Grasp, Planner, PlannerConfig, Workspace, MAX_ATTEMPTS, MAX_BACKOFF_STEPS,
+    pose_from_slice, BatchError, CheckOutcome, Planner, PlannerConfig, Workspace, MAX_ATTEMPTS,
+    MAX_BACKOFF_STEPS,
 };
-use numpy::{Element, PyArray1, PyArrayMethods, PyReadonlyArray1};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
-use rayon::prelude::*;
 
+use crate::batch::PyGraspBatch;
 use crate::convert::{shape_str, to_f64, FloatArg, IntArg};
-use crate::errors::{bad_argument, bad_config, bad_state, model_error, planner_error, query_error};
+use crate::errors::{
+    bad_argument, bad_config, bad_state, batch_error, model_error, planner_error, query_error,
+};
 use crate::model::PyGmmModel;
-
-/// Queries per parallel work item in `plan_batch`: large enough to amortize a workspace, small
-/// enough to balance two to a few dozen cores.
-const BATCH_CHUNK: usize = 1024;
 
 /// A planned grasp in the world frame. It pickles and copies through its fields.
 #[pyclass(name = "Grasp", module = "graspgmm", frozen)]
@@ -216,260 +216,6 @@ impl PyGrasp {
     }
 }
 
-/// The results of `Planner.plan_batch`: one row per query. It pickles and copies through its
-/// fields.
-#[pyclass(name = "GraspBatch", module = "graspgmm", frozen)]
-#[derive(Clone)]
-pub struct PyGraspBatch {
-    n: usize,
-    dout: usize,
-    hand_pose: Vec<f64>,
-    joints: Vec<f64>,
-    joints_cov: Vec<f64>,
-    projected: Vec<bool>,
-    nearest_component: Vec<i64>,
-    mahalanobis: Vec<f64>,
-    membership: Vec<f64>,
-    checked: bool,
-    n_tips: usize,
-    collision_free: Vec<bool>,
-    clearance: Vec<f64>,
-    attempts: Vec<i64>,
-    checks: Vec<i64>,
-    component: Vec<i64>,
-    backoff: Vec<f64>,
-    fingertips: Vec<f64>,
-}
-
-#[pymethods]
-impl PyGraspBatch {
-    /// Whether the planner checked the grasps against the geometry.
-    #[getter]
-    fn checked(&self) -> bool {
-        self.checked
-    }
-    /// Whether each placement is collision-free, shape (N,), bool (all False when unchecked).
-    #[getter]
-    fn collision_free<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        PyArray1::from_slice(py, &self.collision_free)
-    }
-    /// Clearance (m) of each placement, shape (N,) (NaN when unchecked).
-    #[getter]
-    fn clearance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.clearance)
-    }
-    /// Which try produced each grasp (1 = the paper's plan), shape (N,), int64.
-    #[getter]
-    fn attempts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        PyArray1::from_slice(py, &self.attempts)
-    }
-    /// Placements checked per query, shape (N,), int64.
-    #[getter]
-    fn checks<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        PyArray1::from_slice(py, &self.checks)
-    }
-    /// Component each grasp was projected onto, shape (N,), int64.
-    #[getter]
-    fn component<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        PyArray1::from_slice(py, &self.component)
-    }
-    /// Back-off distance (m) per grasp, shape (N,).
-    #[getter]
-    fn backoff<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.backoff)
-    }
-    /// Fingertip distances (m), shape (N, n_fingertips) (n_fingertips = 0 when unchecked).
-    #[getter]
-    fn fingertip_distances<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(PyArray1::from_slice(py, &self.fingertips)
-            .reshape([self.n, self.n_tips])?
-            .into_any())
-    }
-    /// Planned hand poses in the world frame, shape (N, 7).
-    #[getter]
-    fn hand_pose<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(PyArray1::from_slice(py, &self.hand_pose)
-            .reshape([self.n, 7])?
-            .into_any())
-    }
-    /// Predicted joints, shape (N, n).
-    #[getter]
-    fn joints<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(PyArray1::from_slice(py, &self.joints)
-            .reshape([self.n, self.dout])?
-            .into_any())
-    }
-    /// Predicted joint covariances, shape (N, n, n).
-    #[getter]
-    fn joints_cov<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(PyArray1::from_slice(py, &self.joints_cov)
-            .reshape([self.n, self.dout, self.dout])?
-            .into_any())
-    }
-    /// Whether each query was projected, shape (N,), bool.
-    #[getter]
-    fn projected<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        PyArray1::from_slice(py, &self.projected)
-    }
-    /// Nearest component of each query, shape (N,), int64.
-    #[getter]
-    fn nearest_component<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        PyArray1::from_slice(py, &self.nearest_component)
-    }
-    /// Mahalanobis distance of each query to its nearest component, shape (N,).
-    #[getter]
-    fn mahalanobis<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.mahalanobis)
-    }
-    /// Membership of each query, shape (N,).
-    #[getter]
-    fn membership<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.membership)
-    }
-    /// The pickle constructor: the fields as [`__reduce__`](Self::__reduce__) groups them.
-    /// Raises GraspGmmError when an array's length does not fit the shape.
-    #[staticmethod]
-    fn _from_fields(
-        shape: (usize, usize, bool, usize),
-        floats: BatchFloats<In<'_, f64>>,
-        bools: BatchBools<In<'_, bool>>,
-        ints: BatchInts<In<'_, i64>>,
-    ) -> PyResult<Self> {
-        let (n, dout, checked, n_tips) = shape;
-        let (hand_pose, joints, joints_cov, mahalanobis, membership, clearance, backoff, fingertips) = floats;
-        let (projected, collision_free) = bools;
-        let (nearest_component, attempts, checks, component) = ints;
-        let out = Self {
-            n,
-            dout,
-            hand_pose: flat(&hand_pose),
-            joints: flat(&joints),
-            joints_cov: flat(&joints_cov),
-            projected: flat(&projected),
-            nearest_component: flat(&nearest_component),
-            mahalanobis: flat(&mahalanobis),
-            membership: flat(&membership),
-            checked,
-            n_tips,
-            collision_free: flat(&collision_free),
-            clearance: flat(&clearance),
-            attempts: flat(&attempts),
-            checks: flat(&checks),
-            component: flat(&component),
-            backoff: flat(&backoff),
-            fingertips: flat(&fingertips),
-        };
-        let lengths = [
-            ("hand_pose", out.hand_pose.len(), n.checked_mul(7)),
-            ("joints", out.joints.len(), n.checked_mul(dout)),
-            (
-                "joints_cov",
-                out.joints_cov.len(),
-                dout.checked_mul(dout).and_then(|d2| n.checked_mul(d2)),
-            ),
-            ("projected", out.projected.len(), Some(n)),
-            ("nearest_component", out.nearest_component.len(), Some(n)),
-            ("mahalanobis", out.mahalanobis.len(), Some(n)),
-            ("membership", out.membership.len(), Some(n)),
-            ("collision_free", out.collision_free.len(), Some(n)),
-            ("clearance", out.clearance.len(), Some(n)),
-            ("attempts", out.attempts.len(), Some(n)),
-            ("checks", out.checks.len(), Some(n)),
-            ("component", out.component.len(), Some(n)),
-            ("backoff", out.backoff.len(), Some(n)),
-            ("fingertip_distances", out.fingertips.len(), n.checked_mul(n_tips)),
-        ];
-        for (name, found, expected) in lengths {
-            if Some(found) != expected {
-                return Err(bad_state(format!(
-                    "pickled GraspBatch of {n} rows has {found} `{name}` entries"
-                )));
-            }
-        }
-        Ok(out)
-    }
-
-    /// Pickles as its fields, as flat arrays; floats (NaN included) round-trip exactly.
-    #[allow(clippy::type_complexity)]
-    fn __reduce__<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<(
-        Bound<'py, PyAny>,
-        (
-            (usize, usize, bool, usize),
-            BatchFloats<Out<'py, f64>>,
-            BatchBools<Out<'py, bool>>,
-            BatchInts<Out<'py, i64>>,
-        ),
-    )> {
-        let f = |v: &[f64]| PyArray1::from_slice(py, v);
-        let b = |v: &[bool]| PyArray1::from_slice(py, v);
-        let i = |v: &[i64]| PyArray1::from_slice(py, v);
-        Ok((
-            py.get_type::<PyGraspBatch>().getattr("_from_fields")?,
-            (
-                (self.n, self.dout, self.checked, self.n_tips),
-                (
-                    f(&self.hand_pose),
-                    f(&self.joints),
-                    f(&self.joints_cov),
-                    f(&self.mahalanobis),
-                    f(&self.membership),
-                    f(&self.clearance),
-                    f(&self.backoff),
-                    f(&self.fingertips),
-                ),
-                (b(&self.projected), b(&self.collision_free)),
-                (
-                    i(&self.nearest_component),
-                    i(&self.attempts),
-                    i(&self.checks),
-                    i(&self.component),
-                ),
-            ),
-        ))
-    }
-
-    /// Results are immutable; the copy is a clone of the fields.
-    fn __copy__(&self) -> Self {
-        self.clone()
-    }
-
-    /// As [`__copy__`](Self::__copy__).
-    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
-        self.clone()
-    }
-
-    fn __len__(&self) -> usize {
-        self.n
-    }
-    fn __repr__(&self) -> String {
-        format!(
-            "GraspBatch(N={}, projected={})",
-            self.n,
-            self.projected.iter().filter(|&&p| p).count()
-        )
-    }
-}
-
-/// A batch's float fields as pickled, each flat: hand_pose, joints, joints_cov, mahalanobis,
-/// membership, clearance, backoff, fingertip_distances.
-type BatchFloats<A> = (A, A, A, A, A, A, A, A);
-/// A batch's bool fields as pickled: projected, collision_free.
-type BatchBools<A> = (A, A);
-/// A batch's integer fields as pickled: nearest_component, attempts, checks, component.
-type BatchInts<A> = (A, A, A, A);
-/// How `GraspBatch._from_fields` reads an array: any contiguity, the exact dtype.
-type In<'py, T> = PyReadonlyArray1<'py, T>;
-/// How `GraspBatch.__reduce__` writes one.
-type Out<'py, T> = Bound<'py, PyArray1<T>>;
-
-/// A 1-D array's elements in order, whatever its strides.
-fn flat<T: Element + Copy>(a: &PyReadonlyArray1<'_, T>) -> Vec<T> {
-    a.as_array().iter().copied().collect()
-}
-
 /// The real-time planner: membership, projection and GMR on a model. It pickles through the
 /// model's JSON and its settings; a copy shares the (immutable) precomputation and has its own
 /// workspace.
@@ -498,11 +244,11 @@ fn with_pose<R>(obj: &Bound<'_, PyAny>, name: &str, f: impl FnOnce(&[f64]) -> Py
 }
 
 /// Batch inputs, validated while the GIL is held: hand poses (N, 7) and one object pose (7,) or
-/// one per row (N, 7). Returns the flat poses, N and whether objects are per row.
+/// one per row (N, 7). Returns the flat poses, as [`gmm_core::batch`] takes them.
 fn batch_poses(
     hand_poses: &Bound<'_, PyAny>,
     object_pose: &Bound<'_, PyAny>,
-) -> PyResult<(Vec<f64>, Vec<f64>, usize, bool)> {
+) -> PyResult<(Vec<f64>, Vec<f64>)> {
     let (hands, hs) = to_f64(hand_poses, "hand_poses", bad_argument)?;
     let (objects, os) = to_f64(object_pose, "object_pose", bad_argument)?;
     let n = match hs.as_slice() {
@@ -514,9 +260,9 @@ fn batch_poses(
             )))
         }
     };
-    let per_row_object = match os.as_slice() {
-        [7] => false,
-        [m, 7] if *m == n => true,
+    match os.as_slice() {
+        [7] => {}
+        [m, 7] if *m == n => {}
         _ => {
             return Err(bad_argument(format!(
                 "`object_pose` must have shape (7,) or ({n}, 7), got {}",
@@ -530,7 +276,7 @@ fn batch_poses(
     for (i, o) in objects.chunks_exact(7).enumerate() {
         pose_from_slice("object_pose", o).map_err(|e| bad_argument(format!("row {i}: {e}")))?;
     }
-    Ok((hands, objects, n, per_row_object))
+    Ok((hands, objects))
 }
 
 /// The constructor's keywords as the core's config; without `sigma`, the model's own
@@ -716,42 +462,14 @@ impl PyPlanner {
         hand_poses: &Bound<'_, PyAny>,
         object_pose: &Bound<'_, PyAny>,
     ) -> PyResult<PyGraspBatch> {
-        let (hands, objects, n, per_row_object) = batch_poses(hand_poses, object_pose)?;
+        let (hands, objects) = batch_poses(hand_poses, object_pose)?;
         let planner = self.planner.as_ref();
-        if planner.orientation_encoding().is_none() {
-            return Err(query_error(gmm_core::QueryError::NoOrientationEncoding));
-        }
-        let dout = planner.n_outputs();
-        let n_tips = planner.geometry().map_or(0, |g| g.fingertip_names().len());
-        let mut out = PyGraspBatch::zeroed(n, dout, planner.geometry().is_some(), n_tips);
-        let failure: Option<(usize, gmm_core::QueryError)> = py.detach(|| {
-            // Every output is cut into the same row chunks, so each work item writes its rows in
-            // place: no per-row pushes, no concatenation afterwards.
-            out.row_chunks(BATCH_CHUNK)
-                .into_par_iter()
-                .map(|mut rows| {
-                    let mut ws = Workspace::new(planner);
-                    for r in 0..rows.projected.len() {
-                        let i = rows.start + r;
-                        let obj = if per_row_object {
-                            &objects[i * 7..i * 7 + 7]
-                        } else {
-                            &objects[..]
-                        };
-                        let g = planner
-                            .plan(&hands[i * 7..i * 7 + 7], obj, &mut ws)
-                            .map_err(|e| (i, e))?;
-                        rows.write(r, &g, &ws);
-                    }
-                    Ok(())
-                })
-                .find_any(|r: &Result<(), (usize, gmm_core::QueryError)>| r.is_err())
-                .and_then(Result::err)
-        });
-        if let Some((i, e)) = failure {
-            return Err(bad_argument(format!("row {i}: {e}")));
-        }
-        Ok(out)
+        py.detach(|| {
+            let mut out = GraspBatch::new();
+            batch::plan_batch(planner, &hands, &objects, &mut out)?;
+            Ok(PyGraspBatch::from_core(planner, &out))
+        })
+        .map_err(batch_error)
     }
 
     /// Checks a given placement against the geometry: the palm at `palm_pose` (7,) in the
@@ -809,28 +527,20 @@ impl PyPlanner {
         hand_poses: &Bound<'py, PyAny>,
         object_pose: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-        let (hands, objects, _, per_row_object) = batch_poses(hand_poses, object_pose)?;
+        let (hands, objects) = batch_poses(hand_poses, object_pose)?;
         let planner = self.planner.as_ref();
-        let out: Result<Vec<i64>, gmm_core::QueryError> = py.detach(|| {
-            let mut ws = Workspace::new(planner);
-            hands
-                .chunks_exact(7)
-                .enumerate()
-                .map(|(i, h)| {
-                    let o = if per_row_object {
-                        &objects[i * 7..i * 7 + 7]
-                    } else {
-                        &objects[..]
-                    };
-                    let t = std::time::Instant::now();
-                    let g = planner.plan(h, o, &mut ws)?;
-                    let ns = t.elapsed().as_nanos() as i64;
-                    std::hint::black_box(g);
-                    Ok(ns)
-                })
-                .collect()
-        });
-        Ok(PyArray1::from_vec(py, out.map_err(query_error)?))
+        let ns = py
+            .detach(|| batch::time_plans(planner, &hands, &objects))
+            .map_err(|e| match e {
+                // Timing reports the query's own error, as `plan` would.
+                BatchError::Row { error, .. } => query_error(error),
+                e => batch_error(e),
+            })?;
+        let ns = ns
+            .into_iter()
+            .map(|v| i64::try_from(v).unwrap_or(i64::MAX))
+            .collect();
+        Ok(PyArray1::from_vec(py, ns))
     }
 
     /// Link names of the geometry's chain (empty without geometry).
@@ -1028,126 +738,5 @@ impl PyPlanner {
             self.planner.config().sigma,
             self.planner.geometry().is_some()
         )
-    }
-}
-
-impl PyGraspBatch {
-    fn zeroed(n: usize, dout: usize, checked: bool, n_tips: usize) -> Self {
-        Self {
-            n,
-            dout,
-            hand_pose: vec![0.0; n * 7],
-            joints: vec![0.0; n * dout],
-            joints_cov: vec![0.0; n * dout * dout],
-            projected: vec![false; n],
-            nearest_component: vec![0; n],
-            mahalanobis: vec![0.0; n],
-            membership: vec![0.0; n],
-            checked,
-            n_tips,
-            collision_free: vec![false; n],
-            clearance: vec![f64::NAN; n],
-            attempts: vec![1; n],
-            checks: vec![0; n],
-            component: vec![0; n],
-            backoff: vec![0.0; n],
-            fingertips: vec![0.0; n * n_tips],
-        }
-    }
-
-    /// Disjoint mutable views of `chunk` rows each, for parallel in-place writes.
-    fn row_chunks(&mut self, chunk: usize) -> Vec<Rows<'_>> {
-        fn take<'a, T>(s: &mut &'a mut [T], n: usize) -> &'a mut [T] {
-            let all = std::mem::take(s);
-            let (a, b) = all.split_at_mut(n.min(all.len()));
-            *s = b;
-            a
-        }
-        let (dout, tips) = (self.dout, self.n_tips);
-        let mut hp = &mut self.hand_pose[..];
-        let mut jo = &mut self.joints[..];
-        let mut jc = &mut self.joints_cov[..];
-        let mut pr = &mut self.projected[..];
-        let mut ne = &mut self.nearest_component[..];
-        let mut ma = &mut self.mahalanobis[..];
-        let mut me = &mut self.membership[..];
-        let mut cf = &mut self.collision_free[..];
-        let mut cl = &mut self.clearance[..];
-        let mut at = &mut self.attempts[..];
-        let mut ch = &mut self.checks[..];
-        let mut co = &mut self.component[..];
-        let mut bo = &mut self.backoff[..];
-        let mut ft = &mut self.fingertips[..];
-        let mut out = Vec::with_capacity(self.n.div_ceil(chunk.max(1)));
-        let mut start = 0;
-        while start < self.n {
-            let m = chunk.min(self.n - start);
-            out.push(Rows {
-                start,
-                dout,
-                tips,
-                hand_pose: take(&mut hp, m * 7),
-                joints: take(&mut jo, m * dout),
-                joints_cov: take(&mut jc, m * dout * dout),
-                projected: take(&mut pr, m),
-                nearest: take(&mut ne, m),
-                mahalanobis: take(&mut ma, m),
-                membership: take(&mut me, m),
-                collision_free: take(&mut cf, m),
-                clearance: take(&mut cl, m),
-                attempts: take(&mut at, m),
-                checks: take(&mut ch, m),
-                component: take(&mut co, m),
-                backoff: take(&mut bo, m),
-                fingertips: take(&mut ft, m * tips),
-            });
-            start += m;
-        }
-        out
-    }
-}
-
-/// Rows `start..start + projected.len()` of every output of a batch.
-struct Rows<'a> {
-    start: usize,
-    dout: usize,
-    tips: usize,
-    hand_pose: &'a mut [f64],
-    joints: &'a mut [f64],
-    joints_cov: &'a mut [f64],
-    projected: &'a mut [bool],
-    nearest: &'a mut [i64],
-    mahalanobis: &'a mut [f64],
-    membership: &'a mut [f64],
-    collision_free: &'a mut [bool],
-    clearance: &'a mut [f64],
-    attempts: &'a mut [i64],
-    checks: &'a mut [i64],
-    component: &'a mut [i64],
-    backoff: &'a mut [f64],
-    fingertips: &'a mut [f64],
-}
-
-impl Rows<'_> {
-    #[inline]
-    fn write(&mut self, r: usize, g: &Grasp, ws: &Workspace) {
-        let (dout, tips) = (self.dout, self.tips);
-        self.hand_pose[r * 7..r * 7 + 7].copy_from_slice(&g.hand_pose);
-        self.joints[r * dout..(r + 1) * dout].copy_from_slice(ws.joints());
-        self.joints_cov[r * dout * dout..(r + 1) * dout * dout].copy_from_slice(ws.joints_cov());
-        self.projected[r] = g.plan.projected;
-        self.nearest[r] = g.plan.nearest_component as i64;
-        self.mahalanobis[r] = g.plan.mahalanobis;
-        self.membership[r] = g.plan.membership;
-        self.component[r] = g.plan.nearest_component as i64;
-        if let Some(c) = g.check {
-            self.collision_free[r] = c.collision_free;
-            self.clearance[r] = c.clearance;
-            self.attempts[r] = c.attempt as i64;
-            self.checks[r] = c.checks as i64;
-            self.component[r] = c.component as i64;
-            self.backoff[r] = c.backoff;
-            self.fingertips[r * tips..(r + 1) * tips].copy_from_slice(ws.fingertip_distances());
-        }
     }
 }
