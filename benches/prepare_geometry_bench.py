@@ -20,11 +20,10 @@ from pathlib import Path
 
 import graspgmm
 from graspgmm.dataset import GraspDataset
-from graspgmm.sim.judge import Executor
-from graspgmm.scenario import ExecutorSpec
 from graspgmm.evaluation.evaluate import find_dataset
 from graspgmm.evaluation.queries import sample_queries
-from graspgmm.scenario import geometry_for_metadata
+from graspgmm.scenario import ExecutorSpec, geometry_for_metadata
+from graspgmm.sim.judge import Executor
 
 
 def main() -> None:

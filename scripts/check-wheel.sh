@@ -30,6 +30,17 @@ if [ -n "$extra" ]; then
 fi
 echo "check-wheel: site-packages $(du -sm "$venv/lib" | cut -f1) MB"
 
+# The package's data files are in the wheel: the hand files and the results page's template.
+"$python" - "$wheel" <<'PY'
+import sys
+import zipfile
+
+names = zipfile.ZipFile(sys.argv[1]).namelist()
+for want in ("graspgmm/table/results_template.md", "graspgmm/hands/data/"):
+    assert any(n.startswith(want) for n in names), f"check-wheel: {want} is not in the wheel"
+print("check-wheel: data files present")
+PY
+
 # Plan from a model built in memory (no file, no extra): the README's few lines.
 (cd "$venv" && "$venv/bin/python" - <<'PY'
 import sys

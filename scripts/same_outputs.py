@@ -59,8 +59,8 @@ ROWS = (
     ),
     (
         "icub_cylinder",
-        "--hand icub --object cylinder --candidates 16 --seed 2",
-        "--components 3 --seed 1",
+        "--hand icub --object cylinder --candidates 240 --seed 2",
+        "--components 3 --encoding axis_angle --seed 1",
         "--queries 24 --seed 5 --lift-queries 3",
     ),
 )
@@ -72,8 +72,14 @@ def _graspgmm(args: str, env: dict, stdout=None) -> None:
     subprocess.run(cmd, env=env, check=True, stdout=stdout, cwd=env.get("SAME_OUTPUTS_CWD"))
 
 
-def run(out: Path, pythonpath: str | None, workers: int) -> None:
-    """Write every row's dataset, model and evaluation JSON into ``out``."""
+def run(
+    out: Path,
+    pythonpath: str | None,
+    workers: int,
+    rows: tuple[str, ...] = (),
+    reuse_data: bool = False,
+) -> None:
+    """Write the dataset, model and evaluation JSON of every row (or of ``rows``) into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ)
     if pythonpath:
@@ -81,8 +87,11 @@ def run(out: Path, pythonpath: str | None, workers: int) -> None:
         env["SAME_OUTPUTS_CWD"] = str(Path(pythonpath).parent)
     common = f"--workers {workers} --no-progress"
     for name, gen, fit, ev in ROWS:
+        if rows and name not in rows:
+            continue
         data, model = out / f"{name}.npz", out / f"{name}.json"
-        _graspgmm(f"generate {gen} {common} --out {data}", env)
+        if not (reuse_data and data.is_file()):
+            _graspgmm(f"generate {gen} {common} --out {data}", env)
         _graspgmm(f"fit {data} {fit} {common} --out {model}", env)
         with open(out / f"{name}.eval.json", "w") as f:
             _graspgmm(f"evaluate {model} {ev} {common} --json", env, stdout=f)
@@ -155,6 +164,10 @@ def main() -> int:
     r = sub.add_parser("run")
     r.add_argument("out", type=Path)
     r.add_argument("--pythonpath", default=None)
+    r.add_argument("--rows", default="", help="comma-separated row names (default: all)")
+    r.add_argument(
+        "--reuse-data", action="store_true", help="keep the datasets a run left in OUT"
+    )
     c = sub.add_parser("compare")
     c.add_argument("a", type=Path)
     c.add_argument("b", type=Path)
@@ -166,7 +179,8 @@ def main() -> int:
         q.add_argument("--format-bump", action="store_true")
     args = p.parse_args()
     if args.cmd == "run":
-        run(args.out, args.pythonpath, args.workers)
+        rows = tuple(filter(None, args.rows.split(",")))
+        run(args.out, args.pythonpath, args.workers, rows, args.reuse_data)
         return 0
     if args.cmd == "compare":
         diffs = compare(args.a, args.b, args.format_bump)

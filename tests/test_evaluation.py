@@ -15,19 +15,24 @@ from scipy.spatial.transform import Rotation
 import graspgmm
 from graspgmm.cli import main
 from graspgmm.dataset import GraspDataset
-from graspgmm.sim.lift import DEFAULT_LIFT_CONTACT_DAMPING, DEFAULT_LIFT_CONTACT_STIFFNESS, LiftTest
 from graspgmm.errors import EvaluationError
-from graspgmm.sim.judge import Executor
-from graspgmm.scenario import ExecutorSpec
 from graspgmm.evaluation.baseline import NearestGraspBaseline
-from graspgmm.evaluation.queries import SurfaceDistance, hand_motion, perturb_hand_poses, sample_queries
 from graspgmm.evaluation.evaluate import evaluate
+from graspgmm.evaluation.queries import (
+    SurfaceDistance,
+    hand_motion,
+    perturb_hand_poses,
+    sample_queries,
+)
 from graspgmm.evaluation.stats import rate_interval
-from graspgmm.selection import success_scores
-from graspgmm.fitting.export import _file_sha256, fit_dataset
+from graspgmm.fitting.export import file_sha256, fit_dataset
 from graspgmm.generation import run
 from graspgmm.generation.lattice import LatticeTask
 from graspgmm.objects import load_object
+from graspgmm.scenario import ExecutorSpec
+from graspgmm.selection import success_scores
+from graspgmm.sim.judge import Executor
+from graspgmm.sim.lift import DEFAULT_LIFT_CONTACT_DAMPING, DEFAULT_LIFT_CONTACT_STIFFNESS, LiftTest
 
 JSON_FIELDS = (
     "hand object queries components training_size success_rate force_closure_rate "
@@ -44,7 +49,7 @@ def trained(tmp_path_factory):
     task = LatticeTask("barrett", "cylinder", 1.0, 300)
     ds = run(task, 300, d / "cyl.npz", seed=1, workers=1, progress=False)
     assert len(ds) > 60
-    fit = fit_dataset(ds, components=6, seed=0, dataset_sha256=_file_sha256(d / "cyl.npz"))
+    fit = fit_dataset(ds, components=6, seed=0, dataset_sha256=file_sha256(d / "cyl.npz"))
     fit.model.save(d / "cyl.json")
     return d / "cyl.json", d / "cyl.npz", ds, task
 

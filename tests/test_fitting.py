@@ -11,12 +11,12 @@ from scipy.spatial.transform import Rotation
 from scipy.stats import multivariate_normal
 
 import graspgmm
-from graspgmm.fitting.em import SweepResult, choose_k, max_components, sweep
-from graspgmm.fitting.export import FitResult, fit_dataset
-from graspgmm.fitting.features import Normalization, feature_matrix, near_cut_fraction
 from graspgmm.cli import main
 from graspgmm.dataset import FORMAT_VERSION, GraspDataset, GraspRecord
 from graspgmm.errors import FittingError
+from graspgmm.fitting.em import SweepResult, choose_k, max_components, sweep
+from graspgmm.fitting.export import FitResult, fit_dataset
+from graspgmm.fitting.features import Normalization, feature_matrix, near_cut_fraction
 
 IDENTITY = np.array([0.0, 0, 0, 0, 0, 0, 1])
 

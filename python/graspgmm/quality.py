@@ -32,6 +32,7 @@ __all__ = [
     "DEFAULT_CONTACT_MODEL",
     "DEFAULT_MU",
     "DEFAULT_PATCH_RADIUS",
+    "MERGE_RADIUS",
     "QualityError",
     "contact_wrenches",
     "ferrari_canny_l1",
@@ -45,6 +46,9 @@ DEFAULT_MU = 1.0
 DEFAULT_CONTACT_MODEL = "soft"
 #: Contact-patch radius (m) of a soft finger pad, for the torsional friction limit.
 DEFAULT_PATCH_RADIUS = 0.005
+#: Contacts closer than this (m) merge into one, by contact model: a soft-finger contact models
+#: a whole patch; hard contacts keep a patch's extent.
+MERGE_RADIUS = {"soft": 0.02, "hard": 0.005}
 _MODELS = ("hard", "soft")
 
 

@@ -44,7 +44,7 @@ class ExecutorSpec:
         src = str(meta.get("object_source") or meta["object"])
         src = src.removeprefix("builtin:")
         model = str(meta.get("contact_model", quality.DEFAULT_CONTACT_MODEL))
-        merge = meta.get("contact_merge_radius", 0.02 if model == "soft" else 0.005)
+        merge = meta.get("contact_merge_radius", quality.MERGE_RADIUS.get(model, quality.MERGE_RADIUS["hard"]))
         return cls(
             hand=str(meta["hand"]),
             object_source=src,

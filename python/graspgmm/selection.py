@@ -17,7 +17,7 @@ from graspgmm.evaluation.evaluate import (
     planned_success,
 )
 from graspgmm.scenario import DEFAULT_MAX_PENETRATION, ExecutorSpec
-from graspgmm.sim.judge import _COL, _success, execute_all
+from graspgmm.sim.judge import EXEC_COLUMNS, execute_all, passes_criteria
 
 __all__ = [
     "LIFT_SEED",
@@ -107,7 +107,7 @@ def validate_components(
     poses = np.concatenate([g[0] for g in grasps])
     outputs = np.concatenate([g[1] for g in grasps])
     spec = ExecutorSpec.from_metadata(ds.metadata, max_penetration)
-    ok = _success(execute_all(spec, poses, outputs, workers, progress, desc="validate components"))
+    ok = passes_criteria(execute_all(spec, poses, outputs, workers, progress, desc="validate components"))
     masks, a = {}, 0
     for k in ks:
         masks[k] = ok[a : a + k]
@@ -658,7 +658,7 @@ def prune_by_landing(
         )
         pq = run["per_query"]
         k = model.n_components
-        ok = pq["plan"][:, _COL["lift"]] > 0 if lift else _success(pq["plan"])
+        ok = pq["plan"][:, EXEC_COLUMNS["lift"]] > 0 if lift else passes_criteria(pq["plan"])
         landed = np.bincount(pq["plan_component"], minlength=k)
         good = np.bincount(pq["plan_component"], weights=ok, minlength=k)
         # success < min_success  <=>  good < min_success * landed (no division by zero)

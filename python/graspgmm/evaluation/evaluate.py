@@ -27,14 +27,14 @@ from graspgmm.evaluation.queries import (
     perturb_hand_poses,
     sample_queries,
 )
-from graspgmm.evaluation.stats import rate_interval_of, mean_rate, timing_stats
+from graspgmm.evaluation.stats import mean_rate, rate_interval_of, timing_stats
 from graspgmm.scenario import DEFAULT_LIFT_MASS, DEFAULT_MAX_PENETRATION, ExecutorSpec
 from graspgmm.sim.judge import (
-    _COL,
+    EXEC_COLUMNS,
     EXEC_FIELDS,
     Executor,
-    _success,
     execute_all,
+    passes_criteria,
 )
 
 __all__ = [
@@ -241,7 +241,7 @@ def _plan_summary(
     """The planner's fields of a summary, shared by :func:`evaluate` and
     :func:`planned_success` (``opts``: queries, sigma, seed, max_attempts, backoff_steps,
     max_penetration, min_distance, max_distance)."""
-    ok = _success(plan_nom)
+    ok = passes_criteria(plan_nom)
     return {
         "hand": str(meta.get("hand")),
         "object": str(meta.get("object")),
@@ -252,12 +252,12 @@ def _plan_summary(
         "sigma": float(planner.sigma),
         "seed": int(opts["seed"]),
         "success_rate": mean_rate(ok),
-        "force_closure_rate": mean_rate(plan_nom[:, _COL["force_closure"]] > 0),
-        "collision_free_rate": mean_rate(plan_nom[:, _COL["collision_free"]] > 0),
-        "feasible_rate": mean_rate(plan_nom[:, _COL["feasible"]] > 0),
+        "force_closure_rate": mean_rate(plan_nom[:, EXEC_COLUMNS["force_closure"]] > 0),
+        "collision_free_rate": mean_rate(plan_nom[:, EXEC_COLUMNS["collision_free"]] > 0),
+        "feasible_rate": mean_rate(plan_nom[:, EXEC_COLUMNS["feasible"]] > 0),
         "projected_rate": mean_rate(np.asarray(batch.projected)),
         "quality_train_mean": float(np.mean(ds.epsilon)),
-        "quality_result_mean": float(np.mean(plan_nom[ok, _COL["epsilon"]])) if ok.any() else None,
+        "quality_result_mean": float(np.mean(plan_nom[ok, EXEC_COLUMNS["epsilon"]])) if ok.any() else None,
         "check_geometry": bool(planner.checks_geometry),
         "max_attempts": int(opts["max_attempts"]),
         "backoff_steps": int(opts["backoff_steps"]),
@@ -416,8 +416,8 @@ def evaluate(
     n = queries
     plan_nom, plan_rob, base_rob = rows[:n], rows[n : 2 * n], rows[2 * n : 3 * n]
     base_nom = rows[3 * n :][inv]
-    col = _COL
-    success, rate = _success, mean_rate
+    col = EXEC_COLUMNS
+    success, rate = passes_criteria, mean_rate
 
     ps = _plan_summary(
         model,
@@ -685,7 +685,7 @@ def planned_runs(
             queries=queries,
             **opts,
         )
-        summary["lift_rate"] = mean_rate(plan_nom[:, _COL["lift"]] > 0) if lift else None
+        summary["lift_rate"] = mean_rate(plan_nom[:, EXEC_COLUMNS["lift"]] > 0) if lift else None
         summary["seconds"] = {
             "queries": t_queries,
             "execution": t_exec / len(models),

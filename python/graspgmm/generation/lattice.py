@@ -209,8 +209,7 @@ class LatticeTask:
         )
         self.max_penetration = float(max_penetration)
         self.approach = bool(approach)
-        # A soft-finger contact models a whole patch; hard contacts keep a patch's extent.
-        self.merge_radius = 0.02 if contact_model == "soft" else 0.005
+        self.merge_radius = quality.MERGE_RADIUS[contact_model]
         self.hand = get_hand(hand)
         self.n_out, self.n_all = self.hand.n_out, len(self.hand.joints)
         self._obj: GraspObject | None = load_object(self.obj_spec, self.scale)  # fail early

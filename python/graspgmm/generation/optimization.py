@@ -14,7 +14,6 @@ from graspgmm.generation.nlp import (
     X_POSITION,
     X_QUATERNION,
     GraspNLP,
-    IpoptMissingError,
     NlpSettings,
     import_cyipopt,
 )
@@ -278,56 +277,3 @@ class ICubOptimizationTask:
                 extras=extras,
             )
         ]
-
-
-def generate_icub(args) -> int:
-    """``graspgmm generate --hand icub``: the multistart run through the shared runner.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        With ``object`` (``cylinder``, ``cuboid`` or ``sq:a1,a2,a3,eps1,eps2``),
-        ``candidates`` (the starts), ``out``, ``seed``, ``workers``, ``mass``,
-        ``chunk_size``, ``no_progress`` and optionally ``mu``, ``palm_cone_deg`` and
-        ``stall_checks``.
-
-    Returns
-    -------
-    int
-        Exit code: 0, or 3 with installation instructions when IPOPT is missing.
-    """
-    import sys
-
-    from graspgmm.generation.runner import run
-
-    try:
-        import_cyipopt()
-    except IpoptMissingError as exc:
-        print(f"graspgmm generate: error: {exc}", file=sys.stderr)
-        return 3
-    kw = {}
-    if getattr(args, "mu", None) is not None:
-        kw["mu"] = float(args.mu)
-    if getattr(args, "palm_cone_deg", None) is not None:
-        kw["palm_cone_deg"] = float(args.palm_cone_deg)
-    if getattr(args, "stall_checks", None) is not None:
-        kw["stall_checks"] = tuple(args.stall_checks)
-    settings = NlpSettings(**kw)
-    task = ICubOptimizationTask(args.object, mass=getattr(args, "mass", 0.1), settings=settings)
-    ds = run(
-        task,
-        args.candidates,
-        args.out,
-        args.seed,
-        args.workers,
-        chunk_size=getattr(args, "chunk_size", None) or 25,
-        progress=not getattr(args, "no_progress", False),
-        desc=f"icub/{task.obj.name}",
-    )
-    t = ds.extras["solve_time"] if len(ds) else np.zeros(0)
-    median = f", median IPOPT solve {np.median(t):.3f} s" if len(t) else ""
-    print(
-        f"{len(ds)} verified grasps from {args.candidates} IPOPT starts "
-        f"({len(ds) / args.candidates:.1%}){median} -> {args.out}"
-    )
-    return 0

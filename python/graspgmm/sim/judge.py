@@ -14,11 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspgmm import quality
-from graspgmm.scenario import DEFAULT_MAX_PENETRATION, ExecutorSpec
+from graspgmm.scenario import ExecutorSpec
 from graspgmm.sim.lift import LiftTest
 
 __all__ = [
-    "DEFAULT_MAX_PENETRATION",
     "EXEC_COLUMNS",
     "EXEC_FIELDS",
     "Criteria",
@@ -350,4 +349,3 @@ def passes_criteria(rows: np.ndarray) -> np.ndarray:
 
 
 # Old names, until evaluation and selection import the public ones.
-_COL, _success = EXEC_COLUMNS, passes_criteria

@@ -30,10 +30,8 @@ from graspgmm.table.markdown import (
     splice,
 )
 from graspgmm.table.options import (
-    DEFAULT_LIFT_PRUNE_QUERIES,
     DEFAULT_QUERIES,
     TableOptions,
-    default_graspit_dir,
 )
 from graspgmm.table.records import estimate_full_seconds, table_records
 from graspgmm.table.rows import (
@@ -48,7 +46,6 @@ from graspgmm.table.run import RowResult, build_table
 
 __all__ = [
     "DEFAULT_CANDIDATES",
-    "DEFAULT_LIFT_PRUNE_QUERIES",
     "DEFAULT_QUERIES",
     "DEFAULT_STARTS",
     "MANIFEST_VERSION",
@@ -65,7 +62,6 @@ __all__ = [
     "add_arguments",
     "build_table",
     "command_line",
-    "default_graspit_dir",
     "estimate_full_seconds",
     "options_from_args",
     "render_page",

@@ -11,17 +11,18 @@ from pathlib import Path
 import graspgmm
 from graspgmm.argtypes import fraction, nonneg_int, positive_float, positive_int
 from graspgmm.pipeline import STEPS
-from graspgmm.table.markdown import README_BEGIN, README_END, render_page, render_readme, splice
-from graspgmm.table.options import (
-    DEFAULT_K_RANGE,
-    DEFAULT_K_STEP,
+from graspgmm.selection import (
     DEFAULT_LANDING_QUERIES,
     DEFAULT_LIFT_PRUNE_QUERIES,
+    DEFAULT_SUCCESS_K_RANGE,
+    DEFAULT_SUCCESS_K_STEP,
+    DEFAULT_SUCCESS_QUERIES,
+)
+from graspgmm.table.markdown import README_BEGIN, README_END, render_page, render_readme, splice
+from graspgmm.table.options import (
     DEFAULT_LIFT_QUERIES,
     DEFAULT_QUERIES,
-    DEFAULT_SUCCESS_QUERIES,
     TableOptions,
-    default_graspit_dir,
     repo_root,
 )
 from graspgmm.table.records import write_records
@@ -162,12 +163,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--k-range",
         type=_k_range,
-        default=DEFAULT_K_RANGE,
+        default=DEFAULT_SUCCESS_K_RANGE,
         metavar="LO:HI",
         help="sweep range of the K choice (default 10:160)",
     )
     p.add_argument(
-        "--k-step", type=positive_int, default=DEFAULT_K_STEP, help="sweep step (default 10)"
+        "--k-step", type=positive_int, default=DEFAULT_SUCCESS_K_STEP, help="sweep step (default 10)"
     )
     p.add_argument(
         "--encoding",
@@ -201,8 +202,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="DIR",
-        help="folder of the GraspIt! STL files (default ../shared/objects/graspit "
-        "beside the repository; its rows are skipped with a note when missing)",
+        help="folder of the GraspIt! STL files (ashtray.stl, shoe.stl, airplane_p51.stl); "
+        "without it the GraspIt! rows are skipped with a note",
     )
     p.add_argument(
         "--write-docs",
@@ -272,7 +273,7 @@ def options_from_args(args: argparse.Namespace) -> TableOptions:
         sigma=args.sigma,
         lift_queries=args.lift_queries,
         workers=args.workers,
-        graspit_dir=args.graspit_dir if args.graspit_dir is not None else default_graspit_dir(),
+        graspit_dir=args.graspit_dir,
         progress=not args.no_progress,
         report_only=args.report_only,
         rerun=tuple(args.rerun),

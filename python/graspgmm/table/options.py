@@ -6,42 +6,31 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from graspgmm.pipeline import STEPS, EvalSettings, FitSettings
+from graspgmm.selection import (
+    DEFAULT_LANDING_QUERIES,
+    DEFAULT_LIFT_PRUNE_QUERIES,
+    DEFAULT_SUCCESS_K_RANGE,
+    DEFAULT_SUCCESS_K_STEP,
+    DEFAULT_SUCCESS_QUERIES,
+)
 from graspgmm.table.rows import DEFAULT_STARTS, Row
 
 __all__ = [
-    "DEFAULT_K_RANGE",
-    "DEFAULT_K_STEP",
-    "DEFAULT_LANDING_QUERIES",
-    "DEFAULT_LIFT_PRUNE_QUERIES",
     "DEFAULT_LIFT_QUERIES",
     "DEFAULT_QUERIES",
-    "DEFAULT_SUCCESS_QUERIES",
     "TableOptions",
-    "default_graspit_dir",
     "repo_root",
 ]
 
+#: Evaluation queries per row, as the paper's Table I.
 DEFAULT_QUERIES = 3000
-DEFAULT_SUCCESS_QUERIES = 300
-#: Queries per round of the landing pruning (:func:`graspgmm.selection.prune_by_landing`).
-DEFAULT_LANDING_QUERIES = 2000
+#: Queries of the evaluation's lift test per row.
 DEFAULT_LIFT_QUERIES = 100
-#: Queries of the lift pruning (:func:`graspgmm.selection.prune_by_lift`) per hand, when
-#: ``--lift-prune-queries`` is not given: an iCub lift test costs 3-4 times a Barrett one.
-DEFAULT_LIFT_PRUNE_QUERIES = {"barrett": 600, "icub": 200}
-#: The sweep of the success rule.
-DEFAULT_K_RANGE = (10, 160)
-DEFAULT_K_STEP = 10
 
 
 def repo_root() -> Path:
     """The repository this package runs from (when it runs from a checkout)."""
     return Path(__file__).resolve().parents[3]
-
-
-def default_graspit_dir() -> Path:
-    """``../shared/objects/graspit`` relative to the repository root."""
-    return (repo_root() / ".." / "shared" / "objects" / "graspit").resolve()
 
 
 @dataclass
@@ -102,8 +91,8 @@ class TableOptions:
     lift_prune_queries: int | None = None
     lift_min_hold: float | None = None
     lift_rounds: int | None = None
-    k_range: tuple[int, int] = DEFAULT_K_RANGE
-    k_step: int = DEFAULT_K_STEP
+    k_range: tuple[int, int] = DEFAULT_SUCCESS_K_RANGE
+    k_step: int = DEFAULT_SUCCESS_K_STEP
     encoding: str = "rot6"
     seed: int = 0
     sigma: float | None = None
