@@ -6,7 +6,7 @@ STAMP := .setup-stamp
 LOCK := requirements/lock.txt
 UV_VERSION := 0.13.15
 
-.PHONY: setup demo test test-rust test-python lint bench fuzz lock wheel wheel-check clean
+.PHONY: setup demo test test-rust test-python lint bench fuzz lock wheel wheel-check same-outputs clean
 
 # System packages, then the package itself in editable mode (this builds the Rust extension in
 # release mode) with every extra, all at the versions of $(LOCK).
@@ -49,6 +49,13 @@ test-python: setup
 	$(PYTHON) -m pytest
 
 test: setup lint test-rust test-python wheel-check
+
+# Same seeds, same outputs as the revision BASE: one Barrett and one iCub row at small sizes
+# (generate, fit by success, evaluate), compared file by file (scripts/same_outputs.py; about
+# 20 min on two cores). FORMAT_BUMP=1 when BASE wrote an older model schema version.
+BASE ?= HEAD
+same-outputs: setup
+	$(PYTHON) scripts/same_outputs.py check $(BASE) $(if $(FORMAT_BUMP),--format-bump,)
 
 # A manylinux wheel (zig links against an old glibc, so it installs on any current Linux).
 wheel: setup

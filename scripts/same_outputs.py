@@ -11,7 +11,8 @@ checks two folders file by file.
     python scripts/same_outputs.py check BASE_REV     # both in one go (git worktree of BASE_REV)
 
 Datasets and models must be byte-identical. Evaluation JSON is compared after removing the
-wall-clock fields (:data:`WALL_CLOCK_KEYS`), which no two runs share. Model files may differ in
+wall-clock fields (:data:`WALL_CLOCK_KEYS`), which no two runs share, with the paths into each
+run's folder made relative. Model files may differ in
 their declared format version alone when ``--format-bump`` is given (a format bump changes that
 field and nothing else).
 """
@@ -97,17 +98,21 @@ def run(
             _graspgmm(f"evaluate {model} {ev} {common} --json", env, stdout=f)
 
 
-def _strip(x, drop_versions: bool):
+def _strip(x, drop_versions: bool, folder: str = ""):
+    """``x`` without wall-clock fields (and version fields), with paths into the run's folder
+    made relative: two runs write into two folders."""
+    if isinstance(x, str) and folder and x.startswith(folder):
+        return x[len(folder) :]
     if isinstance(x, dict):
         return {
-            k: _strip(v, drop_versions)
+            k: _strip(v, drop_versions, folder)
             for k, v in x.items()
             if k not in WALL_CLOCK_KEYS
             and not k.endswith(("_seconds", "_us", "_ns"))
             and not (drop_versions and k in VERSION_KEYS)
         }
     if isinstance(x, list):
-        return [_strip(v, drop_versions) for v in x]
+        return [_strip(v, drop_versions, folder) for v in x]
     return x
 
 
@@ -126,8 +131,8 @@ def compare(a: Path, b: Path, format_bump: bool) -> list[str]:
                 same = fa.read_bytes() == fb.read_bytes()
             else:
                 bump = format_bump and suffix == ".json"
-                ja = _strip(json.loads(fa.read_text()), bump)
-                jb = _strip(json.loads(fb.read_text()), bump)
+                ja = _strip(json.loads(fa.read_text()), bump, str(a))
+                jb = _strip(json.loads(fb.read_text()), bump, str(b))
                 same = ja == jb
             if not same:
                 diffs.append(f"{name}{suffix}: differs")
@@ -138,7 +143,9 @@ def check(base: str, workers: int, format_bump: bool) -> int:
     """Run ``base`` (a git revision) and this checkout, then compare."""
     tmp = Path(tempfile.mkdtemp(prefix="same-outputs-"))
     tree = tmp / "base"
-    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(tree), base], check=True)
+    subprocess.run(
+        ["git", "-C", str(REPO), "worktree", "add", "--detach", str(tree), base], check=True
+    )
     try:
         target = os.environ.get("CARGO_TARGET_DIR", str(REPO / "target" / "same-outputs"))
         subprocess.run(
@@ -146,12 +153,16 @@ def check(base: str, workers: int, format_bump: bool) -> int:
             cwd=tree,
             check=True,
         )
-        shutil.copy(Path(target) / "release" / "lib_core.so", tree / "python/graspgmm/_core.abi3.so")
+        shutil.copy(
+            Path(target) / "release" / "lib_core.so", tree / "python/graspgmm/_core.abi3.so"
+        )
         run(tmp / "a", str(tree / "python"), workers)
         run(tmp / "b", None, workers)
         diffs = compare(tmp / "a", tmp / "b", format_bump)
     finally:
-        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], check=False)
+        subprocess.run(
+            ["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], check=False
+        )
     for d in diffs:
         print(d)
     print("same outputs" if not diffs else f"{len(diffs)} outputs differ ({tmp})")
@@ -165,9 +176,7 @@ def main() -> int:
     r.add_argument("out", type=Path)
     r.add_argument("--pythonpath", default=None)
     r.add_argument("--rows", default="", help="comma-separated row names (default: all)")
-    r.add_argument(
-        "--reuse-data", action="store_true", help="keep the datasets a run left in OUT"
-    )
+    r.add_argument("--reuse-data", action="store_true", help="keep the datasets a run left in OUT")
     c = sub.add_parser("compare")
     c.add_argument("a", type=Path)
     c.add_argument("b", type=Path)

@@ -45,7 +45,7 @@ def test_a_previous_format_is_refused_with_what_to_do(model: graspgmm.GmmModel, 
     doc["schema_version"] = 1
     path = tmp_path / "old.json"
     path.write_text(json.dumps(doc))
-    with pytest.raises(graspgmm.ModelError, match="schema_version 1 .*refit the dataset"):
+    with pytest.raises(graspgmm.ModelError, match=r"schema_version 1 .*refit the dataset"):
         graspgmm.GmmModel.load(path)
 
 

@@ -25,10 +25,11 @@ from graspgmm.evaluation.queries import (
     sample_queries,
 )
 from graspgmm.evaluation.stats import rate_interval
-from graspgmm.fitting.export import file_sha256, fit_dataset
+from graspgmm.fitting.export import fit_dataset
 from graspgmm.generation import run
 from graspgmm.generation.lattice import LatticeTask
 from graspgmm.objects import load_object
+from graspgmm.outputs import sha256_file
 from graspgmm.scenario import ExecutorSpec
 from graspgmm.selection import success_scores
 from graspgmm.sim.judge import Executor
@@ -49,7 +50,7 @@ def trained(tmp_path_factory):
     task = LatticeTask("barrett", "cylinder", 1.0, 300)
     ds = run(task, 300, d / "cyl.npz", seed=1, workers=1, progress=False)
     assert len(ds) > 60
-    fit = fit_dataset(ds, components=6, seed=0, dataset_sha256=file_sha256(d / "cyl.npz"))
+    fit = fit_dataset(ds, components=6, seed=0, dataset_sha256=sha256_file(d / "cyl.npz"))
     fit.model.save(d / "cyl.json")
     return d / "cyl.json", d / "cyl.npz", ds, task
 

@@ -10,9 +10,10 @@ import graspgmm
 from graspgmm.cli import build_parser, main
 from graspgmm.errors import EvaluationError
 from graspgmm.evaluation.evaluate import evaluate, planned_success
-from graspgmm.fitting.export import file_sha256, fit_dataset
+from graspgmm.fitting.export import fit_dataset
 from graspgmm.generation import run
 from graspgmm.generation.lattice import LatticeTask
+from graspgmm.outputs import sha256_file
 from graspgmm.scenario import ExecutorSpec
 from graspgmm.selection import (
     DEFAULT_SUCCESS_K_STEP,
@@ -61,7 +62,7 @@ def trained(tmp_path_factory):
         progress=False,
     )
     assert len(ds) > 60
-    fit = fit_dataset(ds, components=6, seed=0, dataset_sha256=file_sha256(d / "cyl.npz"))
+    fit = fit_dataset(ds, components=6, seed=0, dataset_sha256=sha256_file(d / "cyl.npz"))
     fit.model.save(d / "cyl.json")
     return d / "cyl.json", d / "cyl.npz", ds
 
@@ -368,7 +369,9 @@ def test_the_lift_bar_and_rounds_are_the_hands_unless_given(trained, monkeypatch
     assert lift_min_hold_for("barrett") == DEFAULT_LIFT_MIN_HOLD == 0.5
     assert lift_min_hold_for("icub") == 0.75 and lift_min_hold_for("shadow") == 0.5
     bars = []
-    monkeypatch.setattr(selection, "prune_by_landing", lambda m, d, **kw: bars.append(kw) or (m, {}))
+    monkeypatch.setattr(
+        selection, "prune_by_landing", lambda m, d, **kw: bars.append(kw) or (m, {})
+    )
     prune_by_lift(model, data, 4)
     prune_by_lift(model, data, 4, min_success=None)
     prune_by_lift(model, data, 4, min_success=0.9)

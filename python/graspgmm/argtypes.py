@@ -7,6 +7,7 @@ import argparse
 __all__ = [
     "fraction",
     "int_range",
+    "k_range",
     "nonneg_int",
     "positive_float",
     "positive_int",
@@ -94,3 +95,17 @@ def stall_checks(text: str) -> tuple:
             )
         out.append((k, x))
     return tuple(out)
+
+
+def k_range(text: str) -> tuple[int, int]:
+    """An inclusive range of component counts, ``LO:HI`` with ``1 <= LO <= HI``."""
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        lo, hi = int(parts[0]), int(parts[1])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO:HI, e.g. 10:160, got {text!r}") from None
+    if lo < 1 or hi < lo:
+        raise argparse.ArgumentTypeError(f"expected 1 <= LO <= HI, got {text!r}")
+    return lo, hi

@@ -100,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
         except ImportError as exc:  # the imports come first: no option was added yet
             p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
             handler = _unavailable(module.NEEDS, exc)
-        p.set_defaults(_handler=handler)
+        p.set_defaults(run_command=handler)
     return parser
 
 
@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args._handler(args) or 0)
+        return int(args.run_command(args) or 0)
     except KeyboardInterrupt:
         print("interrupted; run the same command again to resume", file=sys.stderr)
         return 130

@@ -1,5 +1,4 @@
-"""Console plumbing shared by the commands.
-"""
+"""Console plumbing shared by the commands."""
 
 from __future__ import annotations
 
@@ -11,6 +10,7 @@ __all__ = [
     "stdout_to_stderr",
 ]
 
+
 def _flush_c_stdout() -> None:
     import ctypes
 
@@ -21,9 +21,13 @@ def _flush_c_stdout() -> None:
 
 
 @contextlib.contextmanager
-def stdout_to_stderr():
+def stdout_to_stderr(enabled: bool = True):
     """Context: file descriptor 1 points at stderr, so that PyBullet's banner (printed from C)
-    does not land in a command's output; restored, with C's buffers flushed, on exit."""
+    does not land in a command's output; restored, with C's buffers flushed, on exit. With
+    ``enabled=False`` nothing is redirected."""
+    if not enabled:
+        yield
+        return
     sys.stdout.flush()
     real_stdout = os.dup(1)
     os.dup2(2, 1)
@@ -34,4 +38,3 @@ def stdout_to_stderr():
         _flush_c_stdout()
         os.dup2(real_stdout, 1)
         os.close(real_stdout)
-

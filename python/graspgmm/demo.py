@@ -88,7 +88,7 @@ def run_demo(
     components : str
         ``"success"`` (default: K = 10..60 step 10, each K's planned grasps executed on
         ``success_queries`` held-out queries, the geometry check on) or a likelihood rule of
-        :func:`graspgmm.fitting.choose_k` (K = 5..60 step 5).
+        :func:`graspgmm.fitting.em.choose_k` (K = 5..60 step 5).
     success_queries : int
         Queries per K with the success rule.
 

@@ -29,12 +29,10 @@ that ran the step (``code_commit``) when the package runs from a git checkout.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import os
 import shutil
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -44,6 +42,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 import graspgmm
+from graspgmm.console import stdout_to_stderr
+from graspgmm.fitting.em import DEFAULT_N_INIT, DEFAULT_REG_COVAR
+from graspgmm.fitting.features import DEFAULT_ENCODING
+from graspgmm.outputs import json_clean, sha256_file, write_json
+from graspgmm.selection import (
+    DEFAULT_SUCCESS_K_RANGE,
+    DEFAULT_SUCCESS_K_STEP,
+    DEFAULT_SUCCESS_QUERIES,
+    SUCCESS_SEED,
+)
 
 if TYPE_CHECKING:
     from graspgmm.generation.tasks import GenerationSpec
@@ -61,12 +69,8 @@ __all__ = [
     "Step",
     "StepLog",
     "code_commit",
-    "json_clean",
-    "quiet_stdout",
     "run_pipeline",
-    "sha256_file",
     "sha256_json",
-    "write_json",
 ]
 
 #: Format of the step manifests; a manifest of another format is refused.
@@ -90,41 +94,9 @@ class NotRun(PipelineError):
 # ---------------------------------------------------------------- files and hashes
 
 
-def sha256_file(path: str | os.PathLike) -> str:
-    """SHA-256 (hex) of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def sha256_json(obj) -> str:
     """SHA-256 (hex) of ``obj`` as JSON with sorted keys."""
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()
-
-
-def write_json(path: str | os.PathLike, obj) -> None:
-    """Write ``obj`` as indented JSON atomically (a temporary file, then a rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
-
-
-def json_clean(x):
-    """``x`` with numpy scalars as Python numbers, tuples as lists and non-finite floats as
-    None, so that it is valid JSON."""
-    if isinstance(x, dict):
-        return {str(k): json_clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [json_clean(v) for v in x]
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x
 
 
 def _repo_root() -> Path:
@@ -157,23 +129,6 @@ def code_commit() -> str | None:
     except (OSError, subprocess.SubprocessError):
         return None
     return head + ("+dirty" if dirty else "")
-
-
-@contextlib.contextmanager
-def quiet_stdout(enabled: bool = True):
-    """File descriptor 1 to stderr while inside (PyBullet prints its banner from C)."""
-    if not enabled:
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(1)
-    os.dup2(2, 1)
-    try:
-        yield
-    finally:
-        sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
 
 
 # ---------------------------------------------------------------- steps
@@ -316,15 +271,21 @@ class FitSettings:
         placements (and the success rule scores with the check on).
     workers : int
     progress : bool
+    restarts, reg_covar : int, float
+        EM restarts per K and the covariance regularization (normalized units).
+    hand : str or None
+        Refuse a dataset of any other hand.
+    validate : bool
+        With ``components="success"``: drop the components whose mean grasp fails.
     """
 
     components: str = "success"
-    k_range: tuple[int, int] = (10, 160)
-    k_step: int = 10
-    encoding: str = "rot6"
+    k_range: tuple[int, int] = DEFAULT_SUCCESS_K_RANGE
+    k_step: int = DEFAULT_SUCCESS_K_STEP
+    encoding: str = DEFAULT_ENCODING
     seed: int = 0
-    success_queries: int = 300
-    success_seed: int = 7919
+    success_queries: int = DEFAULT_SUCCESS_QUERIES
+    success_seed: int = SUCCESS_SEED
     sigma: float | None = None
     landing_queries: int = 0
     lift_prune_queries: int = 0
@@ -333,6 +294,10 @@ class FitSettings:
     geometry: bool = False
     workers: int = 1
     progress: bool = False
+    restarts: int = DEFAULT_N_INIT
+    reg_covar: float = DEFAULT_REG_COVAR
+    hand: str | None = None
+    validate: bool = True
 
     def inputs(self) -> dict:
         """The settings that change the model, for the manifest."""
@@ -345,6 +310,11 @@ class FitSettings:
             "seed": self.seed,
             "geometry": self.geometry,
         }
+        # Only when they differ from the defaults, so a table run's manifests name what it set.
+        if (self.restarts, self.reg_covar) != (DEFAULT_N_INIT, DEFAULT_REG_COVAR):
+            out.update(restarts=self.restarts, reg_covar=self.reg_covar)
+        if success and not self.validate:
+            out["validate"] = False
         if success:
             out.update(
                 success_queries=self.success_queries,
@@ -439,7 +409,7 @@ class PipelineResult:
         Grasps in the dataset (None when unknown).
     fit : dict
         The fit step's record (``k``, ``rule``, and the success rule's choices).
-    fit_result : graspgmm.fitting.FitResult or None
+    fit_result : graspgmm.fitting.export.FitResult or None
         The sweep, when the fit ran in this call (None when skipped).
     summaries : dict of str to dict
         The evaluation summaries by step name.
@@ -473,14 +443,20 @@ def generate(spec: GenerationSpec, size: int, out: Path, seed: int, workers: int
     )
 
 
-def fit(data: Path, out: Path, settings: FitSettings) -> tuple[dict, object]:
-    """Fit the model of the dataset ``data`` into ``out``; returns (record, FitResult)."""
-    from graspgmm.dataset import GraspDataset
+def fit_sweep(ds, data: Path, settings: FitSettings):
+    """The K sweep (or the given K) of ``settings`` on the dataset ``ds`` read from ``data``,
+    with the hand and object geometry when ``settings.geometry``; returns the FitResult.
+
+    Raises
+    ------
+    graspgmm.errors.FittingError
+        Bad data or options, or a geometry that cannot be exported.
+    """
+    from graspgmm.errors import FittingError
     from graspgmm.fitting.export import fit_dataset
 
-    ds = GraspDataset.load(data)
-    if len(ds) == 0:
-        raise PipelineError(f"{data} holds no grasps; generate more candidates")
+    if not (settings.reg_covar > 0 and np.isfinite(settings.reg_covar)):
+        raise FittingError(f"reg_covar must be a positive number, got {settings.reg_covar}")
     success = settings.components == "success"
     result = fit_dataset(
         ds,
@@ -488,16 +464,38 @@ def fit(data: Path, out: Path, settings: FitSettings) -> tuple[dict, object]:
         k_range=tuple(settings.k_range),
         k_step=settings.k_step,
         encoding=settings.encoding,
+        hand=settings.hand,
         seed=settings.seed,
+        n_init=settings.restarts,
+        reg_covar=settings.reg_covar,
         workers=settings.workers,
         progress=settings.progress,
         dataset_sha256=sha256_file(data),
     )
+    # After the fit, so that bad options fail before any mesh work.
     if settings.geometry:
         from graspgmm.scenario import geometry_for_metadata
 
-        result.geometry = geometry_for_metadata(ds.metadata)
+        try:
+            result.geometry = geometry_for_metadata(ds.metadata)
+        except (ValueError, OSError) as exc:
+            raise FittingError(
+                f"cannot export the hand and object geometry ({exc}); fit without it "
+                "(graspgmm fit --no-geometry)"
+            ) from None
         result.model = result.model_for(result.k, result.rule)
+    return result
+
+
+def fit(data: Path, out: Path, settings: FitSettings) -> tuple[dict, object]:
+    """Fit the model of the dataset ``data`` into ``out``; returns (record, FitResult)."""
+    from graspgmm.dataset import GraspDataset
+
+    ds = GraspDataset.load(data)
+    if len(ds) == 0:
+        raise PipelineError(f"{data} holds no grasps; generate more candidates")
+    success = settings.components == "success"
+    result = fit_sweep(ds, data, settings)
     info: dict = {"k": int(result.k), "rule": result.rule}
     model = result.model
     if success:
@@ -516,6 +514,7 @@ def fit(data: Path, out: Path, settings: FitSettings) -> tuple[dict, object]:
             workers=settings.workers,
             sigma=settings.sigma,
             progress=settings.progress,
+            validate=settings.validate,
         )
         md = model.metadata
         info = {"k": int(k), "rule": "success", "k_auto": int(result.k)}
@@ -732,7 +731,7 @@ def run_pipeline(
             data.parent.mkdir(parents=True, exist_ok=True)
             data.unlink(missing_ok=True)
             t0 = time.perf_counter()
-            with quiet_stdout(quiet):
+            with stdout_to_stderr(quiet):
                 ds = generate(spec, int(size), data, seed, workers, desc=name)
             step.done(time.perf_counter() - t0, {"grasps": len(ds)})
             pending.unlink(missing_ok=True)
@@ -749,7 +748,7 @@ def run_pipeline(
     if should_run(step):
         status = step.status
         t0 = time.perf_counter()
-        with quiet_stdout(quiet):
+        with stdout_to_stderr(quiet):
             info, res.fit_result = fit(data, model, fit_settings)
         step.done(time.perf_counter() - t0, {"fit": info})
         log(StepLog(name, "fit", status, step.record["seconds"], step.why))
@@ -775,7 +774,7 @@ def run_pipeline(
         if run_it:
             status = step.status
             t0 = time.perf_counter()
-            with quiet_stdout(quiet):
+            with stdout_to_stderr(quiet):
                 evaluate(model, data, target, ev)
             step.done(time.perf_counter() - t0)
             log(StepLog(name, ev.step, status, step.record["seconds"], step.why))

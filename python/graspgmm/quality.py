@@ -19,8 +19,8 @@ most one). The grasp is force-closure when the origin lies strictly inside it; e
 distance from the origin to the nearest facet (0 when not force-closure).
 
 Defaults: ``mu = 1.0`` with soft-finger contacts, GraspIt!'s setting for the rubber-coated Barrett
-links against wood, which is how the paper's Barrett data were generated; hard contacts at ``mu = 0.5`` yield
-about three times fewer force-closure grasps. Both are configurable.
+links against wood, which is how the paper's Barrett data were generated; hard contacts at ``mu =
+0.5`` yield about three times fewer force-closure grasps. Both are configurable.
 """
 
 from __future__ import annotations

@@ -1,5 +1,4 @@
-"""What a dataset names, and how to rebuild it: the hand, the object and the contact model.
-"""
+"""What a dataset names, and how to rebuild it: the hand, the object and the contact model."""
 
 from __future__ import annotations
 
@@ -44,7 +43,9 @@ class ExecutorSpec:
         src = str(meta.get("object_source") or meta["object"])
         src = src.removeprefix("builtin:")
         model = str(meta.get("contact_model", quality.DEFAULT_CONTACT_MODEL))
-        merge = meta.get("contact_merge_radius", quality.MERGE_RADIUS.get(model, quality.MERGE_RADIUS["hard"]))
+        merge = meta.get(
+            "contact_merge_radius", quality.MERGE_RADIUS.get(model, quality.MERGE_RADIUS["hard"])
+        )
         return cls(
             hand=str(meta["hand"]),
             object_source=src,

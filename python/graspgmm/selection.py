@@ -1,5 +1,4 @@
-"""Model selection by simulated success: K, sigma and the components a model keeps.
-"""
+"""Model selection by simulated success: K, sigma and the components a model keeps."""
 
 from __future__ import annotations
 
@@ -81,12 +80,12 @@ def validate_components(
     A Gaussian fitted to grasps from two sides of a thin part has a mean that grasps neither
     (on the GraspIt! P-51 at K = 160, 90 of 160 means fail), and the planner's projection lands
     near that mean. The masks go to ``fit_result.component_masks``, so that
-    :meth:`~graspgmm.fitting.FitResult.model_for` exports only the kept components (priors
+    :meth:`~graspgmm.fitting.export.FitResult.model_for` exports only the kept components (priors
     renormalized; metadata ``components_validated``). A K whose means all fail keeps all.
 
     Parameters
     ----------
-    fit_result : graspgmm.fitting.FitResult
+    fit_result : graspgmm.fitting.export.FitResult
     dataset_path : path
         The training set the fit used (its metadata name the hand, object and contact model).
     ks : iterable of int, optional
@@ -107,7 +106,9 @@ def validate_components(
     poses = np.concatenate([g[0] for g in grasps])
     outputs = np.concatenate([g[1] for g in grasps])
     spec = ExecutorSpec.from_metadata(ds.metadata, max_penetration)
-    ok = passes_criteria(execute_all(spec, poses, outputs, workers, progress, desc="validate components"))
+    ok = passes_criteria(
+        execute_all(spec, poses, outputs, workers, progress, desc="validate components")
+    )
     masks, a = {}, 0
     for k in ks:
         masks[k] = ok[a : a + k]
@@ -119,12 +120,12 @@ def validate_components(
 def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, float]:
     """Planned-grasp success per K of a sweep, for ``choose_k(sweep, "scores", scores=...)``.
 
-    Every K's model (:meth:`~graspgmm.fitting.FitResult.model_for`) is measured by the light
+    Every K's model (:meth:`~graspgmm.fitting.export.FitResult.model_for`) is measured by the light
     path, :func:`planned_success`, on the same queries; all executions run in one pool.
 
     Parameters
     ----------
-    fit_result : graspgmm.fitting.FitResult
+    fit_result : graspgmm.fitting.export.FitResult
     dataset_path : path
         The training set the fit used.
     ks : iterable of int, optional
@@ -206,7 +207,7 @@ def choose_sigma(
 
     Parameters
     ----------
-    fit_result : graspgmm.fitting.FitResult
+    fit_result : graspgmm.fitting.export.FitResult
     dataset_path : path
     k : int
         A K of the sweep.
@@ -322,8 +323,8 @@ def fit_model_by_success(
 
     Parameters
     ----------
-    fit_result : graspgmm.fitting.FitResult
-        A sweep (:func:`graspgmm.fitting.fit_dataset` with a rule, not an explicit K).
+    fit_result : graspgmm.fitting.export.FitResult
+        A sweep (:func:`graspgmm.fitting.export.fit_dataset` with a rule, not an explicit K).
     dataset_path : path
     sigmas : iterable of float or None
         Candidates for σ, tried at the chosen K; None keeps σ = 1 (no ``planner_sigma``).
@@ -693,4 +694,3 @@ def prune_by_lift(model, dataset_path, queries: int, seed: int = LIFT_SEED, **kw
     return prune_by_landing(
         model, dataset_path, queries=int(queries), seed=int(seed), judge="lift", **kwargs
     )
-

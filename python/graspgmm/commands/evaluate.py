@@ -1,5 +1,4 @@
-"""``graspgmm evaluate MODEL``: Table I's criteria for one model.
-"""
+"""``graspgmm evaluate MODEL``: Table I's criteria for one model."""
 
 from __future__ import annotations
 
@@ -144,7 +143,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> str:
     from graspgmm.evaluation.evaluate import evaluate
-    from graspgmm.evaluation.report import json_clean, pct, write_report
+    from graspgmm.evaluation.report import pct, write_report
+    from graspgmm.outputs import json_clean
 
     res = evaluate(
         args.model,
@@ -178,4 +178,3 @@ def _run(args: argparse.Namespace) -> str:
         f"plan {s['plan_time_us']['mean']:.1f} µs, lookup {b['plan_time_us']['mean']:.1f} µs"
         + (f" -> {args.out}" if args.out is not None else "")
     )
-

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import graspgmm
-from graspgmm.argtypes import fraction, nonneg_int, positive_int
+from graspgmm.argtypes import fraction, k_range, nonneg_int, positive_int
 from graspgmm.errors import FittingError
 from graspgmm.fitting.em import (
     DEFAULT_K_RANGE,
@@ -26,7 +26,6 @@ from graspgmm.fitting.em import (
     DEFAULT_REG_COVAR,
     choose_k,
 )
-from graspgmm.fitting.export import file_sha256, fit_dataset
 from graspgmm.fitting.features import DEFAULT_ENCODING, NEAR_CUT_WARN
 from graspgmm.fitting.plots import plot_slice, plot_sweep
 
@@ -35,6 +34,7 @@ __all__ = ["HELP", "NEEDS", "add_arguments", "fit_from_args", "run"]
 HELP = "fit a Gaussian mixture grasp model to a dataset"
 #: Extras: scikit-learn for EM, and the simulator for the geometry export and the success rule.
 NEEDS = ("fit", "sim")
+
 
 def _epilog() -> str:
     """The K rules, with the seeds and defaults of :mod:`graspgmm.selection`."""
@@ -49,7 +49,7 @@ def _epilog() -> str:
     )
 
     sweeps = (
-    "The success rule sweeps K = {}..{} step {} by default, the others K = {}..{} step {}."
+        "The success rule sweeps K = {}..{} step {} by default, the others K = {}..{} step {}."
     ).format(*DEFAULT_SUCCESS_K_RANGE, DEFAULT_SUCCESS_K_STEP, *DEFAULT_K_RANGE, DEFAULT_K_STEP)
 
     return f"""K rules (--components):
@@ -75,19 +75,6 @@ def _epilog() -> str:
   K        this many components, no sweep
 {sweeps}
 Runs are reproducible: the same data, options and --seed give the same model file."""
-
-
-def _k_range(text: str) -> tuple[int, int]:
-    parts = text.split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        lo, hi = int(parts[0]), int(parts[1])
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected LO:HI, e.g. 5:80, got {text!r}") from None
-    if lo < 1 or hi < lo:
-        raise argparse.ArgumentTypeError(f"expected 1 <= LO <= HI, got {text!r}")
-    return lo, hi
 
 
 def _per_hand(values: dict, default) -> str:
@@ -139,7 +126,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--k-range",
-        type=_k_range,
+        type=k_range,
         default=None,
         metavar="LO:HI",
         help="inclusive K range of the sweep (default {}:{} with the success rule, {}:{} with "
@@ -210,8 +197,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="success rule: after K and sigma, plan N more held-out queries per round and "
         "drop the components whose planned grasps succeed less than "
-        f"{100 * DEFAULT_LANDING_MIN_SUCCESS:.0f}%% of the time (default {DEFAULT_LANDING_QUERIES}; "
-        "0: off)",
+        f"{100 * DEFAULT_LANDING_MIN_SUCCESS:.0f}%% of the time "
+        f"(default {DEFAULT_LANDING_QUERIES}; 0: off)",
     )
     p.add_argument(
         "--lift-prune-queries",
@@ -272,17 +259,10 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """The ``graspgmm fit`` handler; bad input raises a ValueError the CLI prints (exit 2)."""
-    from graspgmm.selection import DEFAULT_SUCCESS_K_RANGE, DEFAULT_SUCCESS_K_STEP
-
     _check_outputs(args)
-    success = args.components == "success"
     if args.min_quality_quantile:
         args.data = _quality_filtered(args.data, args.out, args.min_quality_quantile)
-    if args.k_range is None:
-        args.k_range = DEFAULT_SUCCESS_K_RANGE if success else DEFAULT_K_RANGE
-    if args.k_step is None:
-        args.k_step = DEFAULT_SUCCESS_K_STEP if success else DEFAULT_K_STEP
-    if success:
+    if args.components == "success":
         return _fit_by_success(args)
     return _fit_by_rule(args)
 
@@ -303,79 +283,91 @@ def _quality_filtered(data: Path, out: Path, quantile: float) -> Path:
     return path
 
 
-def fit_from_args(args: argparse.Namespace, components: str | None = None):
-    """Load ``args.data`` and fit it with the ``graspgmm fit`` options in ``args``.
+def settings_from_args(args: argparse.Namespace, hand=None, components: str | None = None):
+    """The pipeline's fit settings (:class:`graspgmm.pipeline.FitSettings`) of the
+    ``graspgmm fit`` options in ``args``, for a dataset of ``hand``.
 
-    ``components`` overrides ``args.components`` (the CLI's success rule fits the "auto" sweep
-    first). Returns ``(dataset, FitResult)``. Unless ``args.no_geometry``, the result's models
-    carry the ``geometry`` section of the dataset's hand and object
+    ``components`` overrides ``args.components``. Unless ``args.no_geometry``, the models carry
+    the ``geometry`` section of the dataset's hand and object
     (:func:`graspgmm.scenario.geometry_for_metadata`; CoACD parts of concave objects are cached
     on disk, so a refit costs milliseconds).
     """
-    from graspgmm.dataset import GraspDataset
+    from graspgmm.pipeline import FitSettings
+    from graspgmm.selection import (
+        DEFAULT_SUCCESS_K_RANGE,
+        DEFAULT_SUCCESS_K_STEP,
+        SUCCESS_SEED,
+        lift_prune_queries_for,
+    )
 
     if not (args.reg_covar > 0 and np.isfinite(args.reg_covar)):
         raise FittingError(f"--reg-covar must be a positive number, got {args.reg_covar}")
-    ds = GraspDataset.load(args.data)
-    result = fit_dataset(
-        ds,
-        components=args.components if components is None else components,
-        k_range=args.k_range,
-        k_step=args.k_step,
+    components = args.components if components is None else components
+    success = args.components == "success"  # the sweep's defaults follow the rule asked for
+    k_range = args.k_range or (DEFAULT_SUCCESS_K_RANGE if success else DEFAULT_K_RANGE)
+    k_step = args.k_step or (DEFAULT_SUCCESS_K_STEP if success else DEFAULT_K_STEP)
+    keep_all = getattr(args, "keep_all_components", False)
+    lift_prune = getattr(args, "lift_prune_queries", None)
+    if lift_prune is None:
+        lift_prune = lift_prune_queries_for(hand)
+    return FitSettings(
+        components=components,
+        k_range=tuple(k_range),
+        k_step=k_step,
         encoding=args.encoding,
-        hand=args.hand,
         seed=args.seed,
-        n_init=args.restarts,
-        reg_covar=args.reg_covar,
+        success_queries=args.success_queries,
+        # Another seed than `graspgmm evaluate`'s default (0), so that K is not chosen on its
+        # queries.
+        success_seed=args.seed + SUCCESS_SEED,
+        landing_queries=0 if keep_all else args.landing_queries,
+        lift_prune_queries=0 if keep_all else lift_prune,
+        lift_min_hold=args.lift_min_hold,
+        lift_rounds=args.lift_rounds,
+        geometry=not getattr(args, "no_geometry", False),
         workers=args.workers,
         progress=not args.no_progress,
-        dataset_sha256=file_sha256(args.data),
+        restarts=args.restarts,
+        reg_covar=args.reg_covar,
+        hand=args.hand,
+        validate=not keep_all,
     )
-    # After the fit, so that bad options fail before any mesh work.
-    if not getattr(args, "no_geometry", False):
-        from graspgmm.scenario import geometry_for_metadata
 
-        try:
-            result.geometry = geometry_for_metadata(ds.metadata)
-        except (ValueError, OSError) as exc:
-            raise FittingError(
-                f"cannot export the hand and object geometry ({exc}); --no-geometry fits without it"
-            ) from None
-        result.model = result.model_for(result.k, result.rule)
-    return ds, result
+
+def fit_from_args(args: argparse.Namespace, components: str | None = None):
+    """Load ``args.data`` and run the sweep of the ``graspgmm fit`` options in ``args``
+    (:func:`graspgmm.pipeline.fit_sweep`); returns ``(dataset, FitResult)``."""
+    from graspgmm.dataset import GraspDataset
+    from graspgmm.pipeline import fit_sweep
+
+    ds = GraspDataset.load(args.data)
+    settings = settings_from_args(args, ds.metadata.get("hand"), components)
+    return ds, fit_sweep(ds, args.data, settings)
+
+
+def _fit(args: argparse.Namespace):
+    """The pipeline's fit step with the options in ``args``: ``(dataset, record, FitResult,
+    model)``, the model written to ``args.out``."""
+    from graspgmm.console import stdout_to_stderr
+    from graspgmm.dataset import GraspDataset
+    from graspgmm.pipeline import fit
+
+    ds = GraspDataset.load(args.data)
+    settings = settings_from_args(args, ds.metadata.get("hand"))
+    # PyBullet prints a banner from C when the success rule first loads it: not on stdout.
+    with stdout_to_stderr():
+        info, result = fit(args.data, args.out, settings)
+    return ds, info, result, graspgmm.GmmModel.load(args.out)
 
 
 def _fit_by_success(args: argparse.Namespace) -> int:
     """K by the success of planned grasps in the simulator (:mod:`graspgmm.selection`): each
     K's model is measured on the same held-out queries, the planner's nominal grasps only."""
-    from graspgmm.console import stdout_to_stderr
-    from graspgmm.selection import SUCCESS_SEED, fit_model_by_success, lift_prune_queries_for
-
     t0 = time.perf_counter()
-    ds, result = fit_from_args(args, components="auto")
-    t_sweep = time.perf_counter() - t0
-    lift_prune = args.lift_prune_queries
-    if lift_prune is None:
-        lift_prune = lift_prune_queries_for(ds.metadata.get("hand"))
-    # Another seed than `graspgmm evaluate`'s default (0), so that K is not chosen on its
-    # queries.
-    seed = args.seed + SUCCESS_SEED
-    with stdout_to_stderr():
-        k, scores, model = fit_model_by_success(
-            result,
-            args.data,
-            queries=args.success_queries,
-            seed=seed,
-            workers=args.workers,
-            progress=not args.no_progress,
-            validate=not args.keep_all_components,
-            landing_queries=0 if args.keep_all_components else args.landing_queries,
-            lift_queries=0 if args.keep_all_components else lift_prune,
-            lift_min_hold=args.lift_min_hold,
-            lift_rounds=args.lift_rounds,
-        )
-    t_success = time.perf_counter() - t0 - t_sweep
-    model.save(args.out)
+    ds, info, result, model = _fit(args)
+    seconds = time.perf_counter() - t0
+    k, seed = info["k"], model.metadata["k_success"]["seed"]
+    scores = {int(kk): v for kk, v in info["scores"].items()}
     masks = result.component_masks
     print("K  success  kept")
     for kk in sorted(scores):
@@ -408,8 +400,7 @@ def _fit_by_success(args: argparse.Namespace) -> int:
             print(f"  {sg:<5g}{sc:7.1%}{'  <-' if sg == again['planner_sigma'] else ''}")
     print(
         f"K = {k} (success on {args.success_queries} queries, seed {seed}; auto would pick "
-        f"{result.k}) on {len(ds)} grasps, {args.encoding}: sweep {t_sweep:.0f} s, success "
-        f"{t_success:.0f} s -> {args.out}"
+        f"{result.k}) on {len(ds)} grasps, {args.encoding}: {seconds:.0f} s -> {args.out}"
     )
     if args.plots is not None:
         from graspgmm.outputs import make_dir
@@ -427,9 +418,8 @@ def _fit_by_rule(args: argparse.Namespace) -> int:
     """A likelihood rule of the sweep, or a given K: no simulation."""
     from graspgmm.outputs import make_dir
 
-    ds, result = fit_from_args(args)
-    result.model.save(args.out)
-    md = result.model.metadata
+    ds, _, result, model = _fit(args)
+    md = model.metadata
     line = (
         f"K = {result.k} ({result.rule}) on {len(ds)} grasps x {result.features.shape[1]} dims, "
         f"{args.encoding}: BIC {md['bic']:.1f}, CV log-likelihood {md['cv_log_likelihood']:.3f}"
@@ -458,8 +448,7 @@ def _fit_by_rule(args: argparse.Namespace) -> int:
         if result.sweep is not None:
             written.append(plot_sweep(result.sweep, args.plots / "k_sweep.png", result.k))
         written.append(
-            plot_slice(result.model, result.features, args.plots / "slice_xy.png", seed=args.seed)
+            plot_slice(model, result.features, args.plots / "slice_xy.png", seed=args.seed)
         )
         print("plots: " + ", ".join(str(w) for w in written))
     return 0
-

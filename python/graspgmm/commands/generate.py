@@ -32,7 +32,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """The ``graspgmm generate`` options."""
     from graspgmm.generation.tasks import HANDS
 
-    p.add_argument("--hand", required=True, help="hand: " + ", ".join(f"{h} ({how})" for h, how in HANDS.items()))
+    p.add_argument(
+        "--hand",
+        required=True,
+        help="hand: " + ", ".join(f"{h} ({how})" for h, how in HANDS.items()),
+    )
     p.add_argument(
         "--object",
         required=True,

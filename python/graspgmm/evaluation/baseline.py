@@ -1,5 +1,4 @@
-"""The nearest-grasp baseline: the training grasp nearest to a query in the model's query space.
-"""
+"""The nearest-grasp baseline: the training grasp nearest to a query in the model's query space."""
 
 from __future__ import annotations
 
@@ -13,6 +12,7 @@ import graspgmm
 __all__ = [
     "NearestGraspBaseline",
 ]
+
 
 class NearestGraspBaseline:
     """The nearest training grasp in the model's normalized query space (k-d tree).
@@ -65,4 +65,3 @@ def model_nbytes(model) -> int:
         + np.asarray(model.mean).nbytes
         + np.asarray(model.scale).nbytes
     )
-

@@ -7,7 +7,6 @@ nominal grasps only, the same code), which :mod:`graspgmm.selection` uses to cho
 
 from __future__ import annotations
 
-import hashlib
 import os
 import time
 from pathlib import Path
@@ -28,6 +27,7 @@ from graspgmm.evaluation.queries import (
     sample_queries,
 )
 from graspgmm.evaluation.stats import mean_rate, rate_interval_of, timing_stats
+from graspgmm.outputs import sha256_file
 from graspgmm.scenario import DEFAULT_LIFT_MASS, DEFAULT_MAX_PENETRATION, ExecutorSpec
 from graspgmm.sim.judge import (
     EXEC_COLUMNS,
@@ -38,9 +38,9 @@ from graspgmm.sim.judge import (
 )
 
 __all__ = [
-    "EvaluationError",
     "PAPER_TABLE_I",
     "PLANNED_OPTIONS",
+    "EvaluationError",
     "evaluate",
     "find_dataset",
     "planned_success",
@@ -61,15 +61,6 @@ PAPER_TABLE_I = {
 _IDENTITY = np.array([0.0, 0, 0, 0, 0, 0, 1])
 
 
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def find_dataset(model_path: Path, metadata: dict, dataset: Path | None = None) -> Path:
     """The model's training set: ``dataset`` if given, else the ``.npz`` next to the model
     whose SHA-256 is the model's ``dataset_sha256``.
@@ -84,7 +75,7 @@ def find_dataset(model_path: Path, metadata: dict, dataset: Path | None = None) 
         dataset = Path(dataset)
         if not dataset.is_file():
             raise EvaluationError(f"dataset file {dataset} does not exist")
-        if want is not None and _sha256(dataset) != want:
+        if want is not None and sha256_file(dataset) != want:
             raise EvaluationError(
                 f"{dataset} is not the training set of the model (SHA-256 differs from the "
                 "model's dataset_sha256)"
@@ -94,7 +85,7 @@ def find_dataset(model_path: Path, metadata: dict, dataset: Path | None = None) 
         folder = Path(model_path).parent
         cands = sorted(folder.glob("*.npz"), key=lambda p: p.stem != Path(model_path).stem)
         for c in cands:
-            if _sha256(c) == want:
+            if sha256_file(c) == want:
                 return c
     raise EvaluationError(
         f"cannot find the training set of {model_path} (no .npz with its dataset_sha256 next "
@@ -257,7 +248,9 @@ def _plan_summary(
         "feasible_rate": mean_rate(plan_nom[:, EXEC_COLUMNS["feasible"]] > 0),
         "projected_rate": mean_rate(np.asarray(batch.projected)),
         "quality_train_mean": float(np.mean(ds.epsilon)),
-        "quality_result_mean": float(np.mean(plan_nom[ok, EXEC_COLUMNS["epsilon"]])) if ok.any() else None,
+        "quality_result_mean": float(np.mean(plan_nom[ok, EXEC_COLUMNS["epsilon"]]))
+        if ok.any()
+        else None,
         "check_geometry": bool(planner.checks_geometry),
         "max_attempts": int(opts["max_attempts"]),
         "backoff_steps": int(opts["backoff_steps"]),
@@ -337,7 +330,7 @@ def evaluate(
     check_geometry : bool
         Plan with the core's geometry check and bounded fallback. A model file
         without a geometry section gets one from its dataset's hand and object
-        (:func:`graspgmm.geometry.geometry_for_metadata`). ``False``: the paper's open-loop plan.
+        (:func:`graspgmm.scenario.geometry_for_metadata`). ``False``: the paper's open-loop plan.
     max_attempts, backoff_steps : int
         The fallback's tries per query and back-off repairs per try (see
         :class:`graspgmm.Planner`).
@@ -696,4 +689,3 @@ def planned_runs(
         pq["n_all"] = rows.shape[1] - len(EXEC_FIELDS)
         out.append({"summary": summary, "per_query": pq, "spec": spec})
     return out
-

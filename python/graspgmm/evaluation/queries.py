@@ -194,4 +194,3 @@ def hand_motion(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     dot = np.abs(np.einsum("ij,ij->i", a[:, 3:], b[:, 3:]))
     dot /= np.linalg.norm(a[:, 3:], axis=1) * np.linalg.norm(b[:, 3:], axis=1)
     return dp, np.degrees(2 * np.arccos(np.clip(dot, 0.0, 1.0)))
-

@@ -1,5 +1,4 @@
-"""The evaluation report: Markdown, CSV and JSON, with renders of planned grasps.
-"""
+"""The evaluation report: Markdown, CSV and JSON, with renders of planned grasps."""
 
 from __future__ import annotations
 
@@ -10,20 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
+from graspgmm.outputs import json_clean
 from graspgmm.sim.judge import EXEC_FIELDS, Executor
 
 __all__ = [
     "write_report",
 ]
-
-def json_clean(x):
-    if isinstance(x, dict):
-        return {k: json_clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [json_clean(v) for v in x]
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x
 
 
 def _ci(ci) -> str:
@@ -220,4 +211,3 @@ def _render(result: dict, path: Path, count: int) -> Path:
     grid = np.concatenate(tiles, axis=0) if tiles else np.full((size, 2 * size, 3), 255, np.uint8)
     matplotlib.image.imsave(path, grid)
     return path
-

@@ -1,5 +1,4 @@
-"""Summary statistics of an evaluation: rates with Wilson intervals, and timing figures.
-"""
+"""Summary statistics of an evaluation: rates with Wilson intervals, and timing figures."""
 
 from __future__ import annotations
 
@@ -11,6 +10,7 @@ __all__ = [
     "rate_interval",
     "timing_stats",
 ]
+
 
 def timing_stats(ns: np.ndarray) -> dict:
     """``{mean, var, p50, p99, max}`` in µs (var in µs²) of durations in nanoseconds."""
@@ -58,4 +58,3 @@ def rate_interval(successes: int, trials: int, confidence: float = 0.95) -> list
 def rate_interval_of(x: np.ndarray) -> list[float] | None:
     """:func:`rate_interval` of a boolean array (its True entries are the successes)."""
     return rate_interval(int(np.count_nonzero(x)), len(x))
-

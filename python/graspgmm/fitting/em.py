@@ -55,8 +55,9 @@ def max_components(n: int, n_folds: int = DEFAULT_N_FOLDS) -> int:
     in the smallest cross-validation training fold.
 
     Not ``n >= n_parameters(K)``: planned-grasp success keeps rising at K = 150 on 841 grasps
-    (6,750 parameters), so the classical count would forbid the models that work. Below three points a component is a copy of single grasps whose covariance is the
-    regularization alone, and k-means cannot place it meaningfully.
+    (6,750 parameters), so the classical count would forbid the models that work. Below three
+    points a component is a copy of single grasps whose covariance is the regularization alone, and
+    k-means cannot place it meaningfully.
     """
     n_train = n - -(-n // n_folds) if n_folds > 1 else n  # n minus the largest fold
     return max(0, n_train // MIN_POINTS_PER_COMPONENT)
@@ -296,8 +297,8 @@ def choose_k(
     ``"scores"``
         The K with the highest external score, ``scores = {K: value}`` over (a subset of) the
         sweep's K — the hook for choosing K by simulated grasp success on held-out queries
-        (:mod:`graspgmm.selection`): evaluate :meth:`FitResult.model_for` for each K and pass the success rates.
-        Ties go to the smaller K.
+        (:mod:`graspgmm.selection`): evaluate :meth:`FitResult.model_for` for each K and pass the
+        success rates. Ties go to the smaller K.
 
     Returns
     -------
@@ -321,4 +322,3 @@ def choose_k(
             raise FittingError(f"scores for K not in the sweep: {unknown}")
         return int(max(sorted(scores), key=lambda k: scores[k]))
     raise FittingError(f"unknown rule {rule!r}; known: {', '.join(RULES)}")
-

@@ -4,11 +4,9 @@ the fit's provenance.
 
 from __future__ import annotations
 
-import hashlib
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
@@ -41,6 +39,7 @@ __all__ = [
     "fit_dataset",
     "to_model",
 ]
+
 
 def to_model(
     gmm,
@@ -135,14 +134,15 @@ class FitResult:
     #: The ``geometry`` section every exported model carries (None: none).
     geometry: dict | None = field(repr=False, default=None)
     #: Per K, which components :meth:`model_for` keeps (bool, shape (K,)), set by
-    #: :func:`graspgmm.evaluation.validate_components`; a K without a mask keeps all.
+    #: :func:`graspgmm.selection.validate_components`; a K without a mask keeps all.
     component_masks: dict = field(repr=False, default_factory=dict)
 
     def model_for(self, k: int, rule: str = "sweep") -> graspgmm.GmmModel:
         """The full-data fit of the sweep at K, exported like :attr:`model`.
 
-        The hook for choosing K by grasp success (:mod:`graspgmm.selection`): evaluate ``model_for(K)`` for each
-        K in ``sweep.ks``, then ``choose_k(sweep, "scores", scores={K: success})``.
+        The hook for choosing K by grasp success (:mod:`graspgmm.selection`): evaluate
+        ``model_for(K)`` for each K in ``sweep.ks``, then ``choose_k(sweep, "scores", scores={K:
+        success})``.
         """
         res = self.fits
         i = res.index(k)
@@ -178,14 +178,6 @@ class FitResult:
         )
         n_query = 3 + graspgmm.encoding_dim(self.encoding)
         return to_model(gmm, self.normalization, n_query, self.encoding, md, self.geometry)
-
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _parse_components(components: str | int) -> tuple[str, int | None]:
@@ -341,4 +333,3 @@ def fit_dataset(
     result.model = result.model_for(k, rule)
     result.seconds = time.perf_counter() - t0
     return result
-

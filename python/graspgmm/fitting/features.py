@@ -152,4 +152,3 @@ class Normalization:
     def invert(self, z: np.ndarray) -> np.ndarray:
         """Normalized (N, D) -> physical (N, D)."""
         return z * self.scale + self.mean
-

@@ -1,5 +1,4 @@
-"""Figures of a fit: the K sweep and a slice of the mixture over the training grasps.
-"""
+"""Figures of a fit: the K sweep and a slice of the mixture over the training grasps."""
 
 from __future__ import annotations
 
@@ -14,6 +13,7 @@ __all__ = [
     "plot_slice",
     "plot_sweep",
 ]
+
 
 def plot_sweep(result: SweepResult, path: str | Path, chosen_k: int | None = None) -> Path:
     """BIC and 5-fold CV curves over K, as the paper's Fig. 3 (PNG, Agg backend).
@@ -147,4 +147,3 @@ def plot_slice(
     fig.savefig(path)
     plt.close(fig)
     return path
-

@@ -64,7 +64,7 @@ def build_task(spec: GenerationSpec, candidates: int):
     ------
     ValueError
         An unknown hand, or settings its generator refuses.
-    graspgmm.generation.optimization.IpoptMissingError
+    graspgmm.generation.nlp.IpoptMissingError
         ``hand="icub"`` without a working cyipopt/Ipopt.
     """
     if spec.hand == "icub":

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import graspgmm
-from graspgmm.argtypes import fraction, nonneg_int, positive_float, positive_int
+from graspgmm.argtypes import fraction, k_range, nonneg_int, positive_float, positive_int
 from graspgmm.pipeline import STEPS
 from graspgmm.selection import (
     DEFAULT_LANDING_QUERIES,
@@ -41,19 +41,6 @@ def write_outputs(out_dir: str | os.PathLike, results: Sequence, opts: TableOpti
     write_text(out / "results.md", render_page(results, opts))
     write_text(out / "readme.md", render_readme(results, opts) + "\n")
     return [out / "results.md", out / "readme.md", *write_records(out, results, opts)]
-
-
-def _k_range(text: str) -> tuple[int, int]:
-    parts = text.split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        lo, hi = int(parts[0]), int(parts[1])
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected LO:HI, e.g. 10:160, got {text!r}") from None
-    if lo < 1 or hi < lo:
-        raise argparse.ArgumentTypeError(f"expected 1 <= LO <= HI, got {text!r}")
-    return lo, hi
 
 
 def _components(text: str) -> str:
@@ -162,13 +149,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--k-range",
-        type=_k_range,
+        type=k_range,
         default=DEFAULT_SUCCESS_K_RANGE,
         metavar="LO:HI",
         help="sweep range of the K choice (default 10:160)",
     )
     p.add_argument(
-        "--k-step", type=positive_int, default=DEFAULT_SUCCESS_K_STEP, help="sweep step (default 10)"
+        "--k-step",
+        type=positive_int,
+        default=DEFAULT_SUCCESS_K_STEP,
+        help="sweep step (default 10)",
     )
     p.add_argument(
         "--encoding",

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
-from graspgmm.pipeline import json_clean, write_json
+from graspgmm.outputs import json_clean, write_json
 from graspgmm.selection import (
     DEFAULT_SUCCESS_K_RANGE,
     DEFAULT_SUCCESS_K_STEP,
@@ -113,7 +113,9 @@ def estimate_full_seconds(rec: dict, opts: TableOptions, row: Row) -> float | No
             return len(set(range(lo, hi + 1, step)) | {hi})
 
         fit *= DEFAULT_SUCCESS_QUERIES / opts.success_queries
-        fit *= n_k(*DEFAULT_SUCCESS_K_RANGE, DEFAULT_SUCCESS_K_STEP) / n_k(*opts.k_range, opts.k_step)
+        fit *= n_k(*DEFAULT_SUCCESS_K_RANGE, DEFAULT_SUCCESS_K_STEP) / n_k(
+            *opts.k_range, opts.k_step
+        )
     ev = parts[2] * DEFAULT_QUERIES / rec["queries"]
     if rec["seconds_evaluate_checked"] is not None:
         ev += rec["seconds_evaluate_checked"] * DEFAULT_QUERIES / rec["queries"]

@@ -8,6 +8,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from graspgmm.outputs import sha256_file
 from graspgmm.pipeline import (
     STEPS,
     ManifestVersionError,
@@ -15,7 +16,6 @@ from graspgmm.pipeline import (
     PipelinePaths,
     StepLog,
     run_pipeline,
-    sha256_file,
 )
 from graspgmm.table.options import TableOptions
 from graspgmm.table.rows import Row, TableError
