@@ -797,10 +797,19 @@ mod tests {
         // The previous format is refused with what to do about it.
         let e = tweak(|v| v["schema_version"] = Value::from(1)).unwrap_err();
         assert!(
-            matches!(e, ModelError::UnsupportedSchema { found: 1, supported: 2 }),
+            matches!(
+                e,
+                ModelError::UnsupportedSchema {
+                    found: 1,
+                    supported: 2
+                }
+            ),
             "{e}"
         );
-        assert!(e.to_string().contains("refit the dataset with `graspgmm fit`"), "{e}");
+        assert!(
+            e.to_string().contains("refit the dataset with `graspgmm fit`"),
+            "{e}"
+        );
         let e = tweak(|v| v["orientation_encoding"] = Value::from("quaternion")).unwrap_err();
         assert!(e.to_string().contains("orientation_encoding"), "{e}");
         let e = GmmModel::from_json("{ not json").unwrap_err();
