@@ -65,7 +65,7 @@ def test_missing_ipopt_message(tmp_path):
     # A cyipopt that cannot be imported (shadowed by a broken module) gives the hint.
     (tmp_path / "cyipopt.py").write_text("raise ImportError('libipopt.so not found')\n")
     code = (
-        "from graspgmm.generation.optimization import import_cyipopt, IpoptMissingError\n"
+        "from graspgmm.generation.nlp import import_cyipopt, IpoptMissingError\n"
         "try:\n    import_cyipopt()\nexcept IpoptMissingError as e:\n    print(e)\n"
     )
     out = subprocess.run(
