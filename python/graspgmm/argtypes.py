@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 
 __all__ = [
+    "add_workers",
     "fraction",
     "int_range",
     "k_range",
@@ -109,3 +111,14 @@ def k_range(text: str) -> tuple[int, int]:
     if lo < 1 or hi < lo:
         raise argparse.ArgumentTypeError(f"expected 1 <= LO <= HI, got {text!r}")
     return lo, hi
+
+
+def add_workers(p: argparse.ArgumentParser, what: str = "worker processes") -> None:
+    """The ``--workers`` option of a command whose results do not depend on it (default: all
+    cores)."""
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=os.cpu_count() or 1,
+        help=f"{what} (default: all cores); results do not depend on it",
+    )

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
-from graspgmm.argtypes import int_range, nonneg_int, positive_float, positive_int
+from graspgmm.argtypes import add_workers, int_range, nonneg_int, positive_float, positive_int
 
 __all__ = ["HELP", "NEEDS", "add_arguments", "run"]
 
@@ -49,12 +48,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="planner threshold (default: the sigma the model was validated with, "
         "metadata planner_sigma, else the paper's 1)",
     )
-    p.add_argument(
-        "--workers",
-        type=positive_int,
-        default=os.cpu_count() or 1,
-        help="worker processes (default: all cores); results do not depend on it",
-    )
+    add_workers(p)
     p.add_argument(
         "--object-noise-pos",
         type=_finite_nonneg,

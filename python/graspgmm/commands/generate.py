@@ -9,11 +9,10 @@ The task is built by :func:`graspgmm.generation.tasks.build_task` and run, resum
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-from graspgmm.argtypes import nonneg_int, positive_float, positive_int, stall_checks
+from graspgmm.argtypes import add_workers, nonneg_int, positive_float, positive_int, stall_checks
 
 __all__ = ["HELP", "NEEDS", "add_arguments", "run"]
 
@@ -91,12 +90,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="dataset file to write (.npz, see docs/dataset-format.md)",
     )
     p.add_argument("--seed", type=nonneg_int, default=0, help="run seed (default 0)")
-    p.add_argument(
-        "--workers",
-        type=positive_int,
-        default=os.cpu_count() or 1,
-        help="worker processes (default: all cores); results do not depend on it",
-    )
+    add_workers(p)
     p.add_argument(
         "--mu",
         type=float,

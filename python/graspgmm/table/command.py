@@ -9,7 +9,14 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import graspgmm
-from graspgmm.argtypes import fraction, k_range, nonneg_int, positive_float, positive_int
+from graspgmm.argtypes import (
+    add_workers,
+    fraction,
+    k_range,
+    nonneg_int,
+    positive_float,
+    positive_int,
+)
 from graspgmm.pipeline import STEPS
 from graspgmm.selection import (
     DEFAULT_LANDING_QUERIES,
@@ -181,12 +188,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"lift-tested queries per evaluation (default {DEFAULT_LIFT_QUERIES}; "
         "≈ 0.5 s each per method)",
     )
-    p.add_argument(
-        "--workers",
-        type=positive_int,
-        default=os.cpu_count() or 1,
-        help="worker processes for every step (default: all cores); results do not depend on it",
-    )
+    add_workers(p, "worker processes for every step")
     p.add_argument(
         "--graspit-dir",
         type=Path,
