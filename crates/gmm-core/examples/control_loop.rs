@@ -4,13 +4,27 @@
 //! ```text
 //! cargo run --release -p gmm-core --example control_loop -- [MODEL.json] [--seconds 3] [--rate 1000]
 //! ```
-//! Without a model file it builds a synthetic model of the Barrett airplane's size (K = 55,
-//! position + axis-angle -> spread). The loop itself is `gmm_core::control_loop`, which Python
+//! Without a model argument it plans on the model `make demo` fitted, `demo-out/model.json`
+//! (looked up in the current folder, then at the workspace root), with its geometry check; when
+//! there is none, on a synthetic model of the Barrett airplane's size (K = 55, position +
+//! axis-angle -> spread). The loop itself is `gmm_core::control_loop`, which Python
 //! reaches as `graspgmm.run_control_loop` (`graspgmm bench --control-loop`).
 
 use gmm_core::control_loop::{conveyor, run_control_loop};
 use gmm_core::synthetic::random_pose_model;
 use gmm_core::{GmmModel, OrientationEncoding, Planner};
+use std::path::PathBuf;
+
+/// Where `make demo` writes its model, relative to the folder it runs in (the workspace root).
+const DEMO_MODEL: &str = "demo-out/model.json";
+
+/// The demo's model file, in the current folder or at the workspace root, if it exists.
+fn demo_model() -> Option<PathBuf> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    [PathBuf::from(DEMO_MODEL), root.join(DEMO_MODEL)]
+        .into_iter()
+        .find(|p| p.is_file())
+}
 
 struct Args {
     model: Option<String>,
@@ -53,17 +67,24 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let model = match &args.model {
+    let path = args.model.clone().map(PathBuf::from).or_else(|| {
+        let found = demo_model();
+        if let Some(p) = &found {
+            println!("no model file given: using the demo's model {}", p.display());
+        }
+        found
+    });
+    let model = match &path {
         Some(path) => match GmmModel::load(path) {
             Ok(m) => m,
             Err(e) => {
-                eprintln!("error: {e}");
+                eprintln!("error: {}: {e}", path.display());
                 std::process::exit(1);
             }
         },
         None => {
             println!(
-                "no model file given: using a synthetic model (K = 55, position + axis-angle -> 1 joint)"
+                "no model file given and no {DEMO_MODEL}: using a synthetic model (K = 55, position + axis-angle -> 1 joint)"
             );
             random_pose_model(55, OrientationEncoding::AxisAngle, 1, 7)
         }
