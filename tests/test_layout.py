@@ -24,7 +24,13 @@ FLOORS = (
     ("graspgmm.generation", "graspgmm.fitting", "graspgmm.evaluation"),
     ("graspgmm.selection",),
     ("graspgmm.pipeline",),
-    ("graspgmm.table", "graspgmm.demo", "graspgmm.bench"),
+    (
+        "graspgmm.table",
+        "graspgmm.demo",
+        "graspgmm.moving",
+        "graspgmm.moving_media",
+        "graspgmm.bench",
+    ),
     ("graspgmm.commands", "graspgmm.cli", "graspgmm.__main__"),
 )
 #: Rooms of one floor that must not know of each other.

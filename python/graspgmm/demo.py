@@ -16,6 +16,7 @@ finished dataset and model.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import time
 from pathlib import Path
@@ -248,6 +249,7 @@ def run_demo(
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``graspgmm demo``."""
     from graspgmm.argtypes import nonneg_int, positive_int
+    from graspgmm.moving import DEFAULT_TRIALS, MOTIONS
 
     p.add_argument(
         "--out",
@@ -282,6 +284,72 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="success rule: held-out queries per K (default 150)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    g = p.add_argument_group(
+        "moving object (--moving)",
+        "grasp a moving object, replanning at 1 kHz against 10 Hz and one plan "
+        "(docs/moving-demo.md)",
+    )
+    g.add_argument(
+        "--moving",
+        action="store_true",
+        help="run the moving-object demo (fits OUT/model.json first when it is missing and "
+        "no --model is given); writes moving.md, moving.json, moving.gif and two PNGs to OUT",
+    )
+    g.add_argument(
+        "--motion",
+        default="conveyor",
+        choices=MOTIONS,
+        help="object motion: a straight line, or a translation with a tumbling rotation "
+        "(default conveyor)",
+    )
+    g.add_argument(
+        "--trials",
+        type=positive_int,
+        default=None,
+        help=f"trials, each run by the three strategies (default {DEFAULT_TRIALS})",
+    )
+    g.add_argument(
+        "--model",
+        default=None,
+        metavar="PATH",
+        help="model to plan with (with geometry, its dataset next to it; default OUT/model.json)",
+    )
+
+
+def _run_moving(args: argparse.Namespace) -> int:
+    """``graspgmm demo --moving``: the model from ``--model`` or OUT, fitted first when neither
+    exists, then :func:`graspgmm.moving.run_moving`."""
+    from graspgmm.moving import DEFAULT_TRIALS, MovingDemoError, load_moving_model, run_moving
+
+    out = Path(args.out)
+    model = Path(args.model) if args.model is not None else out / "model.json"
+    if args.model is not None and not model.is_file():
+        raise MovingDemoError(f"model file {model} does not exist")
+    if model.is_file():
+        load_moving_model(model)  # a bad model fails now, not after the demo
+    else:
+        run_demo(
+            args.out,
+            object_name=args.object,
+            candidates=args.candidates,
+            queries=args.queries,
+            seed=args.seed,
+            workers=args.workers,
+            progress=not args.no_progress,
+            components=args.components,
+            success_queries=args.success_queries,
+        )
+    report = run_moving(
+        out,
+        model,
+        motion=args.motion,
+        trials=DEFAULT_TRIALS if args.trials is None else args.trials,
+        seed=args.seed,
+        workers=args.workers or os.cpu_count() or 1,
+        progress=not args.no_progress,
+    )
+    print(f"report: {report}")
+    return 0
 
 
 def run_cli(args: argparse.Namespace) -> int:
@@ -291,6 +359,10 @@ def run_cli(args: argparse.Namespace) -> int:
     if args.candidates < 1 or args.queries < 1 or args.success_queries < 1:
         raise ValueError("--candidates, --queries and --success-queries must be positive")
     check_dir(args.out, "demo folder")
+    if args.moving:
+        return _run_moving(args)
+    if args.model is not None or args.trials is not None:
+        raise ValueError("--model and --trials belong to --moving")
     report = run_demo(
         args.out,
         object_name=args.object,

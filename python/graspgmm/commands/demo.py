@@ -6,7 +6,10 @@ import argparse
 
 __all__ = ["HELP", "NEEDS", "add_arguments", "run"]
 
-HELP = "generate, fit, plan and render on a bundled object; writes a Markdown report"
+HELP = (
+    "generate, fit, plan and render on a bundled object; writes a Markdown report "
+    "(--moving: grasp a moving object, replanning at 1 kHz)"
+)
 NEEDS = ("sim", "fit")
 
 
