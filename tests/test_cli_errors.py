@@ -336,7 +336,7 @@ def test_require_names_the_extra_and_the_pip_command(monkeypatch):
     require("bench", "scipy")  # only the modules named are checked
     with pytest.raises(KeyError):
         require("no-such-extra")
-    assert set(EXTRAS) == {"sim", "fit", "icub", "bench"}
+    assert set(EXTRAS) == {"sim", "fit", "icub", "bench", "view"}
 
 
 _HEAVY = ("scipy", "sklearn", "pybullet", "trimesh", "matplotlib", "tqdm", "gmr")
@@ -363,7 +363,17 @@ print(",".join(m for m in {_HEAVY!r} if m in sys.modules))
 
 def test_the_cli_runs_on_a_planning_only_install(tmp_path):
     """With every extra unimportable, --version works and each subcommand names its extra."""
-    blocked = ("scipy", "sklearn", "pybullet", "trimesh", "matplotlib", "tqdm", "gmr", "coacd")
+    blocked = (
+        "scipy",
+        "sklearn",
+        "pybullet",
+        "trimesh",
+        "matplotlib",
+        "tqdm",
+        "gmr",
+        "coacd",
+        "viser",
+    )
     code = f"""
 import sys
 for m in {blocked!r}:
@@ -375,7 +385,7 @@ except SystemExit as exc:
     assert exc.code == 0
 codes = [main(argv) for argv in (["bench"], ["evaluate", "m.json"], ["demo"], ["fit", "d.npz",
     "--out", "m.json"], ["generate", "--hand", "barrett", "--object", "sphere", "--candidates",
-    "3", "--out", "x.npz"], ["table"])]
+    "3", "--out", "x.npz"], ["table"], ["view", "m.json"])]
 print(codes)
 """
     res = subprocess.run(
@@ -388,10 +398,11 @@ print(codes)
     )
     assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines()[0].startswith("graspgmm ")
-    assert res.stdout.splitlines()[1] == "[2, 2, 2, 2, 2, 2]"
+    assert res.stdout.splitlines()[1] == "[2, 2, 2, 2, 2, 2, 2]"
     errs = res.stderr.strip().splitlines()
-    assert len(errs) == 6 and "Traceback" not in res.stderr
-    for line, extra in zip(errs, ("bench", "sim", "sim", "fit", "sim", "sim"), strict=True):
+    assert len(errs) == 7 and "Traceback" not in res.stderr
+    extras = ("bench", "sim", "sim", "fit", "sim", "sim", "view")
+    for line, extra in zip(errs, extras, strict=True):
         assert line.endswith(f"pip install 'graspgmm[{extra}]'"), line
     assert list(tmp_path.iterdir()) == []
 

@@ -7,6 +7,7 @@ and benchmark stacks are extras::
     pip install 'graspgmm[fit]'    # scikit-learn, scipy, matplotlib
     pip install 'graspgmm[icub]'   # cyipopt, icub-models
     pip install 'graspgmm[bench]'  # gmr
+    pip install 'graspgmm[view]'   # viser, trimesh, scipy: graspgmm view
     pip install 'graspgmm[all]'
 
 :func:`require` looks the modules up without importing them (``importlib.util.find_spec``), so
@@ -37,6 +38,8 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "fit": ("sklearn", "scipy", "matplotlib"),
     "icub": ("cyipopt", "icub_models"),
     "bench": ("gmr", "scipy"),
+    # The viewer hulls the link shapes with scipy (trimesh's hull needs it too).
+    "view": ("viser", "trimesh", "scipy"),
 }
 
 #: Import name -> distribution name, where they differ.
@@ -49,7 +52,7 @@ class MissingExtraError(ImportError):
     Attributes
     ----------
     extra : str
-        The extra that provides it (``sim``, ``fit``, ``icub``, ``bench``).
+        The extra that provides it (``sim``, ``fit``, ``icub``, ``bench``, ``view``).
     missing : tuple of str
         The import names that were not found (``name`` is the first).
     """
