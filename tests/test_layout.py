@@ -20,7 +20,7 @@ FLOORS = (
     ("graspgmm.hands", "graspgmm.objects", "graspgmm.superquadric", "graspgmm.quality"),
     ("graspgmm.dataset", "graspgmm.geometry"),
     ("graspgmm.scenario",),
-    ("graspgmm.sim",),
+    ("graspgmm.sim", "graspgmm.view"),
     ("graspgmm.generation", "graspgmm.fitting", "graspgmm.evaluation"),
     ("graspgmm.selection",),
     ("graspgmm.pipeline",),
