@@ -532,6 +532,8 @@ class GraspViewer:
             except Exception as exc:  # the server must outlive any bad input or bug
                 self._show_error(f"{type(exc).__name__}: {exc}")
                 traceback.print_exc()
+            # Send the redraw now rather than with the next message window.
+            self._server.flush()
 
         return callback
 
