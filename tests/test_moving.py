@@ -205,3 +205,43 @@ def test_bad_input_exits_2_with_one_line(small_model, tmp_path, capsys) -> None:
     assert "--moving" in capsys.readouterr().err
     with pytest.raises(MovingDemoError):
         run_moving(tmp_path / "o", small_model, trials=0)
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_the_viewer_follows_the_trials(small_model, tmp_path) -> None:
+    """``--view``: the page shows each tick's object and hand, plans from the hand as the 1 kHz
+    strategy does, and draws the strategy's target; the CLI serves it on the port asked for."""
+    from graspgmm.demo import follow_in_viewer
+    from graspgmm.view import GraspViewer
+
+    states = []
+    with GraspViewer(small_model, port=0) as viewer:
+        show = follow_in_viewer(viewer, realtime=False)
+
+        def on_tick(state: dict) -> None:
+            show(state)
+            if not state.get("judged"):
+                states.append(state)
+
+        run_moving(tmp_path / "v", small_model, progress=False, on_tick=on_tick, **SMALL)
+        last = states[-1]
+        assert np.array_equal(viewer.object_pose, last["object_pose"])
+        assert np.array_equal(viewer.hand_pose, last["hand_pose"])
+        expected = graspgmm.Planner.load(small_model).plan(last["hand_pose"], last["object_pose"])
+        shown = viewer.last_plan.grasp
+        assert np.array_equal(shown.hand_pose, expected.hand_pose)
+        assert np.array_equal(shown.joints, expected.joints)
+    assert {s["strategy"] for s in states} == {"1kHz", "10Hz", "once"}
+
+    argv = ["demo", "--moving", "--trials", "1", "--model", str(small_model), "--view"]
+    argv += ["--port", str(_free_port()), "--out", str(tmp_path / "cli"), "--workers", "1"]
+    assert main([*argv, "--no-progress"]) == 0
+    assert (tmp_path / "cli" / "moving.json").is_file()

@@ -314,6 +314,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="PATH",
         help="model to plan with (with geometry, its dataset next to it; default OUT/model.json)",
     )
+    g.add_argument(
+        "--view",
+        action="store_true",
+        help="show the trials live in the browser (graspgmm view's page, paced to real time); "
+        "needs the view extra",
+    )
+    g.add_argument(
+        "--port", type=positive_int, default=8080, help="--view: the page's port (default 8080)"
+    )
 
 
 def _run_moving(args: argparse.Namespace) -> int:
@@ -321,6 +330,10 @@ def _run_moving(args: argparse.Namespace) -> int:
     exists, then :func:`graspgmm.moving.run_moving`."""
     from graspgmm.moving import DEFAULT_TRIALS, MovingDemoError, load_moving_model, run_moving
 
+    if args.view:
+        from graspgmm.extras import require
+
+        require("view", what="graspgmm demo --moving --view")  # before a fit that takes minutes
     out = Path(args.out)
     model = Path(args.model) if args.model is not None else out / "model.json"
     if args.model is not None and not model.is_file():
@@ -339,17 +352,57 @@ def _run_moving(args: argparse.Namespace) -> int:
             components=args.components,
             success_queries=args.success_queries,
         )
-    report = run_moving(
-        out,
-        model,
-        motion=args.motion,
-        trials=DEFAULT_TRIALS if args.trials is None else args.trials,
-        seed=args.seed,
-        workers=args.workers or os.cpu_count() or 1,
-        progress=not args.no_progress,
-    )
+    viewer = None
+    if args.view:
+        from graspgmm.view import GraspViewer
+
+        viewer = GraspViewer(model, port=args.port)
+        print(f"watch the trials at {viewer.url}", flush=True)
+    try:
+        report = run_moving(
+            out,
+            model,
+            motion=args.motion,
+            trials=DEFAULT_TRIALS if args.trials is None else args.trials,
+            seed=args.seed,
+            workers=args.workers or os.cpu_count() or 1,
+            progress=not args.no_progress,
+            on_tick=None if viewer is None else follow_in_viewer(viewer),
+        )
+    finally:
+        if viewer is not None:
+            viewer.close()
     print(f"report: {report}")
     return 0
+
+
+def follow_in_viewer(viewer, realtime: bool = True):
+    """An ``on_tick`` callback of :func:`graspgmm.moving.run_moving` that shows each episode on a
+    :class:`graspgmm.view.GraspViewer`: the object, the hand as the query (the page re-plans
+    from it, as the 1 kHz strategy does), and the strategy's current target as a second hand.
+
+    With ``realtime`` it sleeps so that an episode's simulated time runs at wall-clock speed
+    (the loop itself runs faster than real time). The judged states after the episodes are
+    skipped: the page shows the approach, the report the verdicts.
+    """
+    from graspgmm.view import GHOST_COLOR
+
+    start = {"wall": 0.0, "key": None}
+
+    def on_tick(state: dict) -> None:
+        if state.get("judged"):
+            return
+        key = (state["trial"], state["strategy"])
+        now = time.perf_counter()
+        if key != start["key"]:
+            start.update(wall=now - state["t"], key=key)
+        elif realtime:
+            time.sleep(max(0.0, start["wall"] + state["t"] - now))
+        viewer.set_object_pose(state["object_pose"], replan=False)
+        viewer.set_query(state["hand_pose"])
+        viewer.show_hand("target", state["grasp_pose"], state["joints"], GHOST_COLOR, 0.5)
+
+    return on_tick
 
 
 def run_cli(args: argparse.Namespace) -> int:
@@ -361,8 +414,8 @@ def run_cli(args: argparse.Namespace) -> int:
     check_dir(args.out, "demo folder")
     if args.moving:
         return _run_moving(args)
-    if args.model is not None or args.trials is not None:
-        raise ValueError("--model and --trials belong to --moving")
+    if args.model is not None or args.trials is not None or args.view:
+        raise ValueError("--model, --trials and --view belong to --moving")
     report = run_demo(
         args.out,
         object_name=args.object,
