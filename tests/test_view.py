@@ -69,21 +69,25 @@ def test_the_displayed_plan_is_the_planners(viewer, model_path) -> None:
 
 def test_the_hand_is_coloured_by_the_check(viewer) -> None:
     seen = set()
-    for hand in _queries(60, seed=5):
-        shown = viewer.set_query(hand)
-        g = shown.grasp
-        expected = (
-            "colliding"
-            if not g.collision_free
-            else "fallback"
-            if g.attempts > 1 or g.component != g.nearest_component
-            else "free"
-        )
-        assert shown.status == plan_status(g) == expected
-        assert tuple(viewer.plan_mesh.color) == COLORS[expected]
-        seen.add(expected)
-    # Queries inside the cylinder collide; far ones land on their nearest component's mean.
-    assert "free" in seen and len(seen) >= 2, seen
+    default = viewer.planner.sigma
+    # At σ = 3 fewer queries are projected onto a mean, and some collide whatever the fallback.
+    for sigma in (default, 3.0):
+        viewer.set_sigma(sigma)
+        for hand in _queries(80, seed=5):
+            shown = viewer.set_query(hand)
+            g = shown.grasp
+            expected = (
+                "colliding"
+                if not g.collision_free
+                else "fallback"
+                if g.attempts > 1 or g.component != g.nearest_component
+                else "free"
+            )
+            assert shown.status == plan_status(g) == expected
+            assert tuple(viewer.plan_mesh.color) == COLORS[expected]
+            seen.add(expected)
+    viewer.set_sigma(default)
+    assert seen == {"free", "fallback", "colliding"}, seen
 
 
 def test_sigma_rebuilds_the_planner(viewer, model_path) -> None:

@@ -104,11 +104,11 @@ def _numbers(text: str) -> np.ndarray:
         return np.zeros(0)
 
 
-def _type(driver, label: str, value: float) -> None:
+def _type(driver, label: str, value: float | str) -> None:
     el = _input(driver, label)
     el.click()
     el.send_keys(Keys.CONTROL, "a")
-    el.send_keys(f"{value:g}")
+    el.send_keys(str(value))
     el.send_keys(Keys.ENTER)
 
 
@@ -184,3 +184,28 @@ def test_typed_pose_shows_the_planners_grasp(browser, page_url, model_path, tmp_
     seen = (n_object, n_hand, others, str(tmp_path / "canvas.png"))
     assert n_object > 4000 and n_hand > 4000, seen
     assert n_hand > 5 * others, seen  # drawn in its verdict's colour, not another's
+
+
+def test_a_refused_pose_shows_an_error_and_the_page_keeps_working(
+    browser, page_url, model_path
+) -> None:
+    wait = WebDriverWait(browser, 90, poll_frequency=0.2)
+    browser.get(page_url)
+    wait.until(lambda d: _numbers(_input(d, "planned pose").get_property("value")).size == 7)
+    error = "//*[text()[contains(., 'QueryError')]]"
+
+    _type(browser, "x (m)", "2000000")  # beyond the planner's 1e6 m bound
+    wait.until(lambda d: any(e.is_displayed() for e in d.find_elements(By.XPATH, error)))
+
+    # The server survived the callback's error: the next pose is planned as before.
+    for label, value in TYPED.items():
+        _type(browser, label, value)
+    rpy = [TYPED[k] for k in ("roll (deg)", "pitch (deg)", "yaw (deg)")]
+    hand = np.r_[0.01, 0.02, 0.14, Rotation.from_euler("xyz", rpy, degrees=True).as_quat()]
+    expected = graspgmm.Planner.load(model_path).plan(hand, [0, 0, 0, 0, 0, 0, 1]).hand_pose
+    wait.until(
+        lambda d: np.allclose(
+            _numbers(_input(d, "planned pose").get_property("value")), expected, atol=1e-6
+        )
+    )
+    assert not any(e.is_displayed() for e in browser.find_elements(By.XPATH, error))
