@@ -29,10 +29,12 @@ lock:
 
 # The main job: generate Barrett grasps on the bundled ashtray, fit, plan and render
 # (demo-out/report.md), then the core's 1 kHz planning loop on that model, from the extension
-# the setup built (gmm_core::control_loop; the Rust example is the same loop).
+# the setup built (gmm_core::control_loop; the Rust example is the same loop), then the
+# moving-object demo on it (demo-out/moving.md: replanning at 1 kHz against 10 Hz and one plan).
 demo: setup
 	$(PYTHON) -m graspgmm demo --out demo-out
 	$(PYTHON) -m graspgmm loop demo-out/model.json --seconds 3
+	$(PYTHON) -m graspgmm demo --moving --out demo-out
 
 lint: setup
 	cargo fmt --all -- --check
