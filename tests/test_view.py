@@ -182,6 +182,9 @@ def test_cli_errors_are_one_line(model_path, tmp_path, capsys) -> None:
         assert main(["view", str(model_path), "--port", str(port)]) == 2
         assert f"127.0.0.1:{port}" in _error_line(capsys)
 
+    assert main(["view", str(model_path), "--port", "0", "--host", "no-such-host.invalid"]) == 2
+    assert "check --host" in _error_line(capsys)
+
 
 def test_view_serves_the_page_until_ctrl_c(model_path) -> None:
     argv = [sys.executable, "-m", "graspgmm", "view", str(model_path), "--port", "0"]

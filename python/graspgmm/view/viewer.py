@@ -8,6 +8,7 @@ callback's error is shown in the panel instead of escaping into viser.
 
 from __future__ import annotations
 
+import errno
 import os
 import socket
 import threading
@@ -118,14 +119,20 @@ class ViewedPlan:
 
 def _check_port(host: str, port: int) -> None:
     # Viser moves on to the next free port silently; a user who asked for one must get it.
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+    # Port 0 still checks the host (an unknown name, an address not of this machine).
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind((host, port))
         except OSError as exc:
+            hint = (
+                "is another viewer running there? choose another port with --port"
+                if exc.errno == errno.EADDRINUSE
+                else "check --host"
+            )
             raise ViewError(
-                f"cannot serve on {host}:{port} ({exc.strerror or exc}): is another viewer "
-                "running there? choose another port with --port"
+                f"cannot serve on {host}:{port} ({exc.strerror or exc}): {hint}"
             ) from None
 
 
@@ -239,8 +246,7 @@ class GraspViewer:
             hand_pose = compose(self._object_pose, start)
         self._hand_pose = self._pose(hand_pose, "hand_pose")
 
-        if port != 0:
-            _check_port(host, port)
+        _check_port(host, port)
         self._server = viser.ViserServer(host=host, port=port, label="graspgmm view", verbose=False)
         if port != 0 and self._server.get_port() != port:  # lost a race for the port
             self._server.stop()
