@@ -15,7 +15,14 @@ PACKAGE = Path(__file__).resolve().parents[1] / "python" / "graspgmm"
 
 #: Floors, lowest first: a module imports only from its own floor or lower ones.
 FLOORS = (
-    ("graspgmm", "graspgmm._core", "graspgmm.argtypes", "graspgmm.extras", "graspgmm.outputs"),
+    (
+        "graspgmm",
+        "graspgmm._core",
+        "graspgmm.argtypes",
+        "graspgmm.extras",
+        "graspgmm.outputs",
+        "graspgmm.poses",
+    ),
     ("graspgmm.console", "graspgmm.errors", "graspgmm.synthetic"),
     ("graspgmm.hands", "graspgmm.objects", "graspgmm.superquadric", "graspgmm.quality"),
     ("graspgmm.dataset", "graspgmm.geometry"),

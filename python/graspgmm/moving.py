@@ -26,6 +26,10 @@ from pathlib import Path
 import numpy as np
 
 import graspgmm
+from graspgmm.poses import angle as quat_angle
+from graspgmm.poses import compose as compose_pose
+from graspgmm.poses import quat_conj, quat_mul
+from graspgmm.poses import relative as relative_pose
 
 __all__ = [
     "DEFAULT_TRIALS",
@@ -78,74 +82,19 @@ class MovingDemoError(ValueError):
     """Bad input to the moving-object demo (options, model); the CLI exits with status 2."""
 
 
-# ------------------------------------------------------------------ quaternions (x, y, z, w)
-
-
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
-def _qconj(q: np.ndarray) -> np.ndarray:
-    return np.array([-q[0], -q[1], -q[2], q[3]])
-
-
-def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    u, w = q[:3], q[3]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
-def _angle(a: np.ndarray, b: np.ndarray) -> float:
-    """Rotation angle (rad) between two unit quaternions."""
-    r = _qmul(b, _qconj(a))
-    return 2.0 * math.atan2(float(np.linalg.norm(r[:3])), abs(float(r[3])))
-
-
-def relative_pose(frame: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """``frame⁻¹ · pose`` of two 7-vector poses (position, quaternion x y z w), ``qw >= 0``.
-
-    Parameters
-    ----------
-    frame, pose : ndarray, shape (7,)
-
-    Returns
-    -------
-    ndarray, shape (7,)
-    """
-    qi = _qconj(frame[3:])
-    q = _qmul(qi, pose[3:])
-    q = q / np.linalg.norm(q)
-    return np.r_[_rotate(qi, pose[:3] - frame[:3]), q if q[3] >= 0 else -q]
-
-
-def compose_pose(frame: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """``frame · pose`` of two 7-vector poses, shape (7,)."""
-    q = _qmul(frame[3:], pose[3:])
-    return np.r_[frame[:3] + _rotate(frame[3:], pose[:3]), q / np.linalg.norm(q)]
-
-
 def _step_toward(hand: np.ndarray, target: np.ndarray, dp: float, da: float) -> np.ndarray:
     """One tick of the rate-limited palm: at most ``dp`` (m) and ``da`` (rad) toward target."""
     d = target[:3] - hand[:3]
     n = float(np.linalg.norm(d))
     pos = target[:3].copy() if n <= dp else hand[:3] + d * (dp / n)
-    r = _qmul(target[3:], _qconj(hand[3:]))
+    r = quat_mul(target[3:], quat_conj(hand[3:]))
     if r[3] < 0:  # the short way round
         r = -r
     s = float(np.linalg.norm(r[:3]))
     if 2.0 * math.atan2(s, r[3]) <= da:
         q = target[3:].copy()
     else:
-        q = _qmul(np.r_[r[:3] / s * math.sin(da / 2), math.cos(da / 2)], hand[3:])
+        q = quat_mul(np.r_[r[:3] / s * math.sin(da / 2), math.cos(da / 2)], hand[3:])
         q /= np.linalg.norm(q)
     return np.r_[pos, q]
 
@@ -303,7 +252,7 @@ class Episode:
     @property
     def angle_error(self) -> float:
         """Angle (rad) between the palm and the latest planned grasp, on the object."""
-        return _angle(self.palm_in_object[3:], self.planned_in_object[3:])
+        return quat_angle(self.palm_in_object[3:], self.planned_in_object[3:])
 
 
 def run_episode(
@@ -380,7 +329,7 @@ def run_episode(
         hand = _step_toward(hand, target, dp, da)
         near = (
             np.linalg.norm(hand[:3] - target[:3]) <= TRACK_POSITION_TOL
-            and _angle(hand[3:], target[3:]) <= TRACK_ANGLE_TOL
+            and quat_angle(hand[3:], target[3:]) <= TRACK_ANGLE_TOL
         )
         held = held + 1 if near else 0
         arrived = k + 1 >= min_ticks and held >= HOLD_TICKS

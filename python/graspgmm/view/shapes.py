@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 import graspgmm
+from graspgmm.poses import quat_mul, rotate
 
 __all__ = [
     "IDENTITY",
@@ -45,33 +46,14 @@ def xyzw(q_wxyz: Sequence[float]) -> np.ndarray:
     return np.array([x, y, z, w])
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
-def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    u, w = q[:3], q[3]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
 def compose(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
     """The pose ``a · b`` (``b`` expressed in the frame ``a``), shape (7,), ``qw >= 0``."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     qa = a[3:] / np.linalg.norm(a[3:])
-    q = _quat_mul(qa, b[3:] / np.linalg.norm(b[3:]))
+    q = quat_mul(qa, b[3:] / np.linalg.norm(b[3:]))
     if q[3] < 0:
         q = -q
-    return np.r_[a[:3] + _rotate(qa, b[:3]), q]
+    return np.r_[a[:3] + rotate(qa, b[:3]), q]
 
 
 def pose_from_rpy_deg(position: Sequence[float], rpy_deg: Sequence[float]) -> np.ndarray:
