@@ -20,19 +20,8 @@ from graspgmm.view.shapes import compose, mean_grasps, pose_from_rpy_deg, rpy_de
 
 
 @pytest.fixture(scope="module")
-def model_path(tmp_path_factory):
-    """A real tiny model with geometry: 300 Barrett/cylinder candidates, K = 6 (about 20 s)."""
-    d = tmp_path_factory.mktemp("view")
-    data, model = d / "cyl.npz", d / "cyl.json"
-    gen = ["generate", "--hand", "barrett", "--object", "cylinder", "--candidates", "300"]
-    assert main([*gen, "--out", str(data), "--seed", "1", "--no-progress"]) == 0
-    assert main(["fit", str(data), "--out", str(model), "--components", "6", "--no-progress"]) == 0
-    return model
-
-
-@pytest.fixture(scope="module")
-def viewer(model_path):
-    with GraspViewer(model_path, port=0) as v:
+def viewer(tiny_cylinder_model):
+    with GraspViewer(tiny_cylinder_model, port=0) as v:
         yield v
 
 
@@ -52,8 +41,8 @@ def _same_grasp(a: graspgmm.Grasp, b: graspgmm.Grasp) -> None:
     assert a.collision_free == b.collision_free
 
 
-def test_the_displayed_plan_is_the_planners(viewer, model_path) -> None:
-    planner = graspgmm.Planner.load(model_path)
+def test_the_displayed_plan_is_the_planners(viewer, tiny_cylinder_model) -> None:
+    planner = graspgmm.Planner.load(tiny_cylinder_model)
     obj = np.r_[0.05, -0.02, 0.1, Rotation.from_euler("xyz", [10, -20, 30], degrees=True).as_quat()]
     for i, hand in enumerate(_queries(8, seed=3)):
         if i == 4:  # the object moves too; the planned grasp follows it
@@ -90,14 +79,15 @@ def test_the_hand_is_coloured_by_the_check(viewer) -> None:
     assert seen == {"free", "fallback", "colliding"}, seen
 
 
-def test_sigma_rebuilds_the_planner(viewer, model_path) -> None:
+def test_sigma_rebuilds_the_planner(viewer, tiny_cylinder_model) -> None:
     hand = _queries(1, seed=9)[0]
-    default = graspgmm.Planner.load(model_path).sigma
+    default = graspgmm.Planner.load(tiny_cylinder_model).sigma
     shown = viewer.set_sigma(0.3)
     assert shown.sigma == viewer.planner.sigma == 0.3
     viewer.set_query(hand)
     _same_grasp(
-        viewer.last_plan.grasp, graspgmm.Planner.load(model_path, 0.3).plan(hand, shown.object_pose)
+        viewer.last_plan.grasp,
+        graspgmm.Planner.load(tiny_cylinder_model, 0.3).plan(hand, shown.object_pose),
     )
     with pytest.raises(graspgmm.ConfigError):
         viewer.set_sigma(-1.0)
@@ -116,15 +106,15 @@ def test_a_refused_pose_keeps_the_last_plan(viewer) -> None:
     )
 
 
-def test_the_ghost_toggle_adds_one_hand_per_component(viewer, model_path) -> None:
-    model = graspgmm.GmmModel.load(model_path)
+def test_the_ghost_toggle_adds_one_hand_per_component(viewer, tiny_cylinder_model) -> None:
+    model = graspgmm.GmmModel.load(tiny_cylinder_model)
     assert viewer.show_ghosts(True) == model.n_components
     assert viewer.show_ghosts(True) == model.n_components  # not twice
     assert viewer.show_ghosts(False) == 0
 
 
-def test_component_means_decode_to_palm_poses(model_path) -> None:
-    model = graspgmm.GmmModel.load(model_path)
+def test_component_means_decode_to_palm_poses(tiny_cylinder_model) -> None:
+    model = graspgmm.GmmModel.load(tiny_cylinder_model)
     assert model.orientation_encoding == "rot6"
     poses, outputs = mean_grasps(model)
     x = model.means * model.scale + model.mean  # denormalized means
@@ -160,18 +150,18 @@ def _error_line(capsys) -> str:
     return err
 
 
-def test_cli_errors_are_one_line(model_path, tmp_path, capsys) -> None:
+def test_cli_errors_are_one_line(tiny_cylinder_model, tmp_path, capsys) -> None:
     assert main(["view", str(tmp_path / "missing.json")]) == 2
     assert "no such model file" in _error_line(capsys)
 
     bare = tmp_path / "bare.json"
-    graspgmm.GmmModel.load(model_path).with_geometry(None).save(bare)
+    graspgmm.GmmModel.load(tiny_cylinder_model).with_geometry(None).save(bare)
     assert main(["view", str(bare), "--port", "0"]) == 2
     assert "graspgmm fit" in _error_line(capsys)
 
     for sigma in ("-1", "0", "nan", "many"):
         with pytest.raises(SystemExit) as exc:
-            main(["view", str(model_path), "--sigma", sigma])
+            main(["view", str(tiny_cylinder_model), "--sigma", sigma])
         assert exc.value.code == 2
         _error_line(capsys)
 
@@ -179,15 +169,18 @@ def test_cli_errors_are_one_line(model_path, tmp_path, capsys) -> None:
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        assert main(["view", str(model_path), "--port", str(port)]) == 2
+        assert main(["view", str(tiny_cylinder_model), "--port", str(port)]) == 2
         assert f"127.0.0.1:{port}" in _error_line(capsys)
 
-    assert main(["view", str(model_path), "--port", "0", "--host", "no-such-host.invalid"]) == 2
+    assert (
+        main(["view", str(tiny_cylinder_model), "--port", "0", "--host", "no-such-host.invalid"])
+        == 2
+    )
     assert "check --host" in _error_line(capsys)
 
 
-def test_view_serves_the_page_until_ctrl_c(model_path) -> None:
-    argv = [sys.executable, "-m", "graspgmm", "view", str(model_path), "--port", "0"]
+def test_view_serves_the_page_until_ctrl_c(tiny_cylinder_model) -> None:
+    argv = [sys.executable, "-m", "graspgmm", "view", str(tiny_cylinder_model), "--port", "0"]
     with subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
         try:
             line = ""
@@ -207,6 +200,6 @@ def test_view_serves_the_page_until_ctrl_c(model_path) -> None:
                 proc.communicate()
 
 
-def test_a_model_without_geometry_is_refused(model_path) -> None:
+def test_a_model_without_geometry_is_refused(tiny_cylinder_model) -> None:
     with pytest.raises(ViewError, match="graspgmm fit"):
-        GraspViewer(graspgmm.GmmModel.load(model_path).with_geometry(None), port=0)
+        GraspViewer(graspgmm.GmmModel.load(tiny_cylinder_model).with_geometry(None), port=0)

@@ -26,7 +26,6 @@ from selenium.webdriver.support import expected_conditions as ec
 from selenium.webdriver.support.ui import WebDriverWait
 
 import graspgmm
-from graspgmm.cli import main
 from graspgmm.view import COLORS, OBJECT_COLOR, plan_status
 
 pytestmark = pytest.mark.slow
@@ -39,20 +38,9 @@ TYPED = {"x (m)": 0.01, "y (m)": 0.02, "z (m)": 0.14, "roll (deg)": 180, "pitch 
 
 
 @pytest.fixture(scope="module")
-def model_path(tmp_path_factory):
-    """A real tiny model with geometry: 300 Barrett/cylinder candidates, K = 6 (about 20 s)."""
-    d = tmp_path_factory.mktemp("view_browser")
-    data, model = d / "cyl.npz", d / "cyl.json"
-    gen = ["generate", "--hand", "barrett", "--object", "cylinder", "--candidates", "300"]
-    assert main([*gen, "--out", str(data), "--seed", "1", "--no-progress"]) == 0
-    assert main(["fit", str(data), "--out", str(model), "--components", "6", "--no-progress"]) == 0
-    return model
-
-
-@pytest.fixture(scope="module")
-def page_url(model_path):
+def page_url(tiny_cylinder_model):
     """``graspgmm view MODEL --port 0`` running as a subprocess: the real command."""
-    argv = [sys.executable, "-m", "graspgmm", "view", str(model_path), "--port", "0"]
+    argv = [sys.executable, "-m", "graspgmm", "view", str(tiny_cylinder_model), "--port", "0"]
     with subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
         try:
             line = ""
@@ -135,7 +123,9 @@ def _mask(rgb: np.ndarray, color: tuple[int, int, int]) -> np.ndarray:
     return (diff < 15) & (sat > 0.25) & (rgb.max(axis=-1) > 50)
 
 
-def test_typed_pose_shows_the_planners_grasp(browser, page_url, model_path, tmp_path) -> None:
+def test_typed_pose_shows_the_planners_grasp(
+    browser, page_url, tiny_cylinder_model, tmp_path
+) -> None:
     wait = WebDriverWait(browser, 90, poll_frequency=0.2)
     browser.get(page_url)
     wait.until(ec.presence_of_element_located((By.TAG_NAME, "canvas")))
@@ -149,7 +139,7 @@ def test_typed_pose_shows_the_planners_grasp(browser, page_url, model_path, tmp_
     rpy = [TYPED[k] for k in ("roll (deg)", "pitch (deg)", "yaw (deg)")]
     hand = np.r_[TYPED["x (m)"], TYPED["y (m)"], TYPED["z (m)"]]
     hand = np.r_[hand, Rotation.from_euler("xyz", rpy, degrees=True).as_quat()]
-    grasp = graspgmm.Planner.load(model_path).plan(hand, [0, 0, 0, 0, 0, 0, 1])
+    grasp = graspgmm.Planner.load(tiny_cylinder_model).plan(hand, [0, 0, 0, 0, 0, 0, 1])
     expected = grasp.hand_pose
 
     def shown(d) -> bool:
@@ -187,7 +177,7 @@ def test_typed_pose_shows_the_planners_grasp(browser, page_url, model_path, tmp_
 
 
 def test_a_refused_pose_shows_an_error_and_the_page_keeps_working(
-    browser, page_url, model_path
+    browser, page_url, tiny_cylinder_model
 ) -> None:
     wait = WebDriverWait(browser, 90, poll_frequency=0.2)
     browser.get(page_url)
@@ -202,7 +192,9 @@ def test_a_refused_pose_shows_an_error_and_the_page_keeps_working(
         _type(browser, label, value)
     rpy = [TYPED[k] for k in ("roll (deg)", "pitch (deg)", "yaw (deg)")]
     hand = np.r_[0.01, 0.02, 0.14, Rotation.from_euler("xyz", rpy, degrees=True).as_quat()]
-    expected = graspgmm.Planner.load(model_path).plan(hand, [0, 0, 0, 0, 0, 0, 1]).hand_pose
+    expected = (
+        graspgmm.Planner.load(tiny_cylinder_model).plan(hand, [0, 0, 0, 0, 0, 0, 1]).hand_pose
+    )
     wait.until(
         lambda d: np.allclose(
             _numbers(_input(d, "planned pose").get_property("value")), expected, atol=1e-6

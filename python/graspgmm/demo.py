@@ -325,6 +325,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _run_demo_from(args: argparse.Namespace) -> Path:
+    """:func:`run_demo` with the command line's options."""
+    return run_demo(
+        args.out,
+        object_name=args.object,
+        candidates=args.candidates,
+        queries=args.queries,
+        seed=args.seed,
+        workers=args.workers,
+        progress=not args.no_progress,
+        components=args.components,
+        success_queries=args.success_queries,
+    )
+
+
 def _run_moving(args: argparse.Namespace) -> int:
     """``graspgmm demo --moving``: the model from ``--model`` or OUT, fitted first when neither
     exists, then :func:`graspgmm.moving.run_moving`."""
@@ -341,17 +356,7 @@ def _run_moving(args: argparse.Namespace) -> int:
     if model.is_file():
         load_moving_model(model)  # a bad model fails now, not after the demo
     else:
-        run_demo(
-            args.out,
-            object_name=args.object,
-            candidates=args.candidates,
-            queries=args.queries,
-            seed=args.seed,
-            workers=args.workers,
-            progress=not args.no_progress,
-            components=args.components,
-            success_queries=args.success_queries,
-        )
+        _run_demo_from(args)
     viewer = None
     if args.view:
         from graspgmm.view import GraspViewer
@@ -416,16 +421,6 @@ def run_cli(args: argparse.Namespace) -> int:
         return _run_moving(args)
     if args.model is not None or args.trials is not None or args.view:
         raise ValueError("--model, --trials and --view belong to --moving")
-    report = run_demo(
-        args.out,
-        object_name=args.object,
-        candidates=args.candidates,
-        queries=args.queries,
-        seed=args.seed,
-        workers=args.workers,
-        progress=not args.no_progress,
-        components=args.components,
-        success_queries=args.success_queries,
-    )
+    report = _run_demo_from(args)
     print(f"report: {report}")
     return 0
