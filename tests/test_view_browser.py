@@ -1,6 +1,6 @@
 """``graspgmm view`` in a browser, as a person uses it: headless Chromium opens the page, types a
-query pose into the panel's inputs, and the page must show the planner's grasp for it, drawn
-next to the object.
+query pose into the panel's inputs or drags an arrow of the hand's gizmo with the mouse, and
+the page must show the planner's grasp for the pose it shows, drawn next to the object.
 
 Needs Debian's chromium and chromium-driver (scripts/install-system-deps.sh installs them); a
 missing browser fails the test rather than skipping it.
@@ -9,10 +9,13 @@ missing browser fails the test rather than skipping it.
 from __future__ import annotations
 
 import io
+import itertools
 import signal
 import subprocess
 import sys
+import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -20,13 +23,15 @@ from PIL import Image
 from scipy.spatial.transform import Rotation
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.actions.action_builder import ActionBuilder
 from selenium.webdriver.common.by import By
 from selenium.webdriver.common.keys import Keys
 from selenium.webdriver.support import expected_conditions as ec
 from selenium.webdriver.support.ui import WebDriverWait
 
 import graspgmm
-from graspgmm.view import COLORS, OBJECT_COLOR, plan_status
+from graspgmm.view import COLORS, OBJECT_COLOR, GraspViewer, plan_status
+from graspgmm.view.shapes import format_pose, xyzw
 
 pytestmark = pytest.mark.slow
 
@@ -201,3 +206,243 @@ def test_a_refused_pose_shows_an_error_and_the_page_keeps_working(
         )
     )
     assert not any(e.is_displayed() for e in browser.find_elements(By.XPATH, error))
+
+
+# ---------------------------------------------------------------- dragging the gizmo
+# Viser's transform controls are drei's PivotControls. In units of the gizmo's scale, an axis
+# arrow is picked on a cylinder of radius 0.07 from its origin to 1 along its axis; the plane
+# sliders are squares over [0.13, 0.355]^2 of their planes and the rotators quarter arcs of
+# radius 0.65 from one axis to the next, picked within 5 px. A hovered handle turns yellow.
+HOVER_COLOR = (255, 255, 64)
+PLANES = ((0, 1), (2, 0), (1, 2))  # the sliders' and rotators' (dir1, dir2)
+DRAG_PX = 40  # how far the mouse drags the arrow, in 8 steps
+
+
+def _frame(ctl) -> tuple[np.ndarray, np.ndarray, float]:
+    """A transform control's origin (3,), unit axes as rows (3, 3) and scale (m)."""
+    axes = Rotation.from_quat(xyzw(ctl.wxyz)).as_matrix().T
+    return np.asarray(ctl.position, float), axes, float(ctl.scale)
+
+
+@dataclass(frozen=True)
+class _Camera:
+    """The browser's camera as viser reports it: OpenCV frame (x right, y down, z ahead),
+    pixels of the canvas's drawing buffer."""
+
+    position: np.ndarray  # (3,), world
+    rotation: np.ndarray  # (3, 3), camera to world
+    focal: float
+    size: np.ndarray  # (2,): width, height
+
+    @classmethod
+    def of(cls, viewer) -> _Camera | None:
+        """The one connected page's camera; None before the page reported it."""
+        clients = list(viewer.server.get_clients().values())
+        if len(clients) != 1:
+            return None
+        cam = clients[0].camera
+        try:
+            _ = cam.update_timestamp  # viser asserts that the page has sent its camera
+        except AssertionError:
+            return None
+        size = np.array([cam.image_width, cam.image_height], float)
+        rotation = Rotation.from_quat(xyzw(cam.wxyz)).as_matrix()
+        return cls(cam.position.copy(), rotation, size[1] / 2 / np.tan(cam.fov / 2), size)
+
+    def project(self, points) -> np.ndarray:
+        """Pixels (n, 2) of world points (n, 3) in front of the camera."""
+        pc = (np.atleast_2d(points) - self.position) @ self.rotation
+        assert np.all(pc[:, 2] > 0), "a gizmo point behind the camera"
+        return self.focal * pc[:, :2] / pc[:, 2:] + self.size / 2
+
+    def ray(self, pixel) -> tuple[np.ndarray, np.ndarray]:
+        """The ray (origin (3,), unit direction (3,)) through a pixel (2,)."""
+        d = self.rotation @ np.r_[(np.asarray(pixel) - self.size / 2) / self.focal, 1.0]
+        return self.position, d / np.linalg.norm(d)
+
+    def px_per_m(self, point) -> float:
+        return self.focal / float(((np.asarray(point) - self.position) @ self.rotation)[2])
+
+
+def _on_axis(origin, axis, ray) -> float:
+    """Where along the line ``origin + k axis`` (unit axis) a ray passes closest: drei's
+    arrow follows the pointer so."""
+    o, r = ray
+    b, w = float(axis @ r), origin - o
+    return (b * float(r @ w) - float(axis @ w)) / (1.0 - b * b)
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    t = np.clip(np.dot(p - a, b - a) / max(np.dot(b - a, b - a), 1e-12), 0.0, 1.0)
+    return float(np.linalg.norm(p - a - t * (b - a)))
+
+
+def _polyline_distance(p: np.ndarray, pts: np.ndarray) -> float:
+    return min(_segment_distance(p, a, b) for a, b in itertools.pairwise(pts))
+
+
+def _quad_distance(p: np.ndarray, quad: np.ndarray) -> float:
+    """Distance to a convex quadrilateral (4, 2), 0 inside it."""
+    edges, rel = np.roll(quad, -1, axis=0) - quad, p - quad
+    cross = edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0]
+    if np.all(cross >= 0) or np.all(cross <= 0):
+        return 0.0
+    return _polyline_distance(p, np.vstack([quad, quad[:1]]))
+
+
+def _clearance(cam: _Camera, p: np.ndarray, ctl, skip: int | None = None) -> float:
+    """Pixels from ``p`` to the nearest pickable handle of a gizmo but its arrow ``skip``
+    (negative inside one)."""
+    origin, axes, s = _frame(ctl)
+    axes = axes * s
+    gaps = [
+        _segment_distance(p, *cam.project([origin, origin + axes[k]]))
+        - 0.07 * s * cam.px_per_m(origin)
+        for k in range(3)
+        if k != skip
+    ]
+    square = [(0.13, 0.13), (0.355, 0.13), (0.355, 0.355), (0.13, 0.355)]
+    theta = np.linspace(0, np.pi / 2, 33)
+    for i, j in PLANES:
+        gaps.append(
+            _quad_distance(p, cam.project([origin + u * axes[i] + v * axes[j] for u, v in square]))
+        )
+        arc = origin + 0.65 * (np.outer(np.cos(theta), axes[i]) + np.outer(np.sin(theta), axes[j]))
+        gaps.append(_polyline_distance(p, cam.project(arc)) - 5.0)
+    return min(gaps)
+
+
+def _grab_point(cam: _Camera, query_ctl, object_ctl) -> tuple[int, np.ndarray, float]:
+    """Where to grab the query gizmo: the point on one of its arrows farthest on screen from
+    every other handle of both gizmos. Returns the axis, the pixel (2,) and the clearance."""
+    origin, axes, s = _frame(query_ctl)
+    best = (0, np.zeros(2), -np.inf)
+    for k in range(3):
+        tail, tip = cam.project([origin, origin + s * axes[k]])
+        if np.linalg.norm(tip - tail) < 30:  # seen end-on: dragging along it is ill-posed
+            continue
+        for t in np.linspace(0.45, 0.9, 19):
+            p = tail + t * (tip - tail)
+            gap = min(_clearance(cam, p, query_ctl, skip=k), _clearance(cam, p, object_ctl))
+            if gap > best[2]:
+                best = (k, p, gap)
+    return best
+
+
+def _hovered(rgb: np.ndarray, unlit: np.ndarray, seg: np.ndarray) -> bool:
+    """The arrow on the screen segment ``seg`` (2, 2) is drawn in the hover colour, and
+    nothing away from it is, counting only pixels not of that colour in ``unlit`` (the
+    screenshot before: the page's corner axes have a yellow dot)."""
+    lit = _mask(rgb, HOVER_COLOR) & ~_mask(unlit, HOVER_COLOR)
+    pixels = np.argwhere(lit)[:, ::-1].astype(float)  # (x, y)
+    if len(pixels) < 15:
+        return False
+    return np.mean([_segment_distance(p, *seg) < 12 for p in pixels]) > 0.9
+
+
+def _screenshot(driver) -> np.ndarray:
+    """The viewport's pixels, shape (h, w, 3)."""
+    png = driver.get_screenshot_as_png()
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+
+
+@pytest.fixture
+def viewer(tiny_cylinder_model):
+    """The viewer in this process: the test reads the page's camera from its server."""
+    with GraspViewer(tiny_cylinder_model, port=0) as v:
+        yield v
+
+
+def test_dragging_an_arrow_of_the_gizmo_moves_the_query_and_replans(
+    browser, viewer, tiny_cylinder_model
+) -> None:
+    wait = WebDriverWait(browser, 90, poll_frequency=0.2)
+    browser.get(viewer.url)
+    wait.until(lambda d: _numbers(_input(d, "planned pose").get_property("value")).size == 7)
+    cam = wait.until(lambda _: _Camera.of(viewer))
+    canvas = browser.find_element(By.TAG_NAME, "canvas")
+    corner = np.array([canvas.rect["x"], canvas.rect["y"]], float)
+    css = canvas.rect["width"] / cam.size[0]  # viewport px per buffer px
+
+    def viewport(pixel) -> tuple[int, int]:
+        x, y = np.round(corner + css * np.asarray(pixel)).astype(int)
+        return int(x), int(y)
+
+    query_ctl = viewer.server.scene.get_handle_by_name("/query")
+    object_ctl = viewer.server.scene.get_handle_by_name("/object")
+    axis, grab, gap = _grab_point(cam, query_ctl, object_ctl)
+    assert gap > 6, f"no arrow of the query gizmo is clear of the other handles ({gap:.1f} px)"
+    origin, axes, scale = _frame(query_ctl)
+    tail, tip = cam.project([origin, origin + scale * axes[axis]])
+    step = (tip - tail) / np.linalg.norm(tip - tail) * DRAG_PX / 8
+    start = viewport(grab)
+    under = "return document.elementFromPoint(arguments[0], arguments[1]).tagName"
+    assert browser.execute_script(under, *start) == "CANVAS", f"the panel covers {start}"
+
+    # Hover first, as a person does: the arrow lights up once the page has picked it. Each
+    # try moves the pointer a pixel, so that the page gets a fresh pointer event.
+    seg = corner + css * np.array([tail, tip])
+    unlit, tries = _screenshot(browser), [0]
+
+    def lit(d) -> bool:
+        tries[0] += 1
+        hover = ActionBuilder(d)
+        hover.pointer_action.move_to_location(start[0] + tries[0] % 2, start[1])
+        hover.perform()
+        return _hovered(_screenshot(d), unlit, seg)
+
+    wait.until(lit)
+
+    phases: list[str] = []
+    ended = threading.Event()
+
+    def seen(event) -> None:  # viser's threads may run these out of order
+        phases.append(event.phase)
+        if event.phase == "end":
+            ended.set()
+
+    query_ctl.on_update(seen)
+    before = _numbers(_input(browser, "query pose").get_property("value"))
+    end = viewport(grab + 8 * step)
+    drag = ActionBuilder(browser)
+    drag.pointer_action.move_to_location(*start)
+    drag.pointer_action.pointer_down()
+    for k in range(1, 9):
+        drag.pointer_action.move_to_location(*viewport(grab + k * step))
+    drag.pointer_action.pointer_up()
+    drag.perform()
+    assert ended.wait(90), f"the server saw no end of a drag (phases: {phases})"
+    assert "start" in phases and "update" in phases, phases
+    # Viser sets the handle's pose before it fires a message's callbacks: the final pose.
+    final = format_pose(np.r_[query_ctl.position, xyzw(query_ctl.wxyz)])
+
+    # The page shows the final pose, and the planner's grasp for the pose it shows.
+    planner = graspgmm.Planner.load(tiny_cylinder_model)
+
+    def shown(d) -> tuple[np.ndarray] | bool:
+        text = _input(d, "query pose").get_property("value")
+        if text != final:
+            return False
+        query = _numbers(text)
+        planned = _numbers(_input(d, "planned pose").get_property("value"))
+        expected = planner.plan(query, [0, 0, 0, 0, 0, 0, 1]).hand_pose
+        # Both are printed to 1e-6, and the query planned here is rounded so: 2e-6 of slack.
+        return (query,) if np.allclose(planned, expected, rtol=0, atol=2e-6) else False
+
+    (query,) = wait.until(shown)  # fails after 90 s when the page never shows that plan
+    after = _Camera.of(viewer)  # the drag moved the gizmo, not the view
+    assert np.allclose(after.position, cam.position) and np.allclose(after.rotation, cam.rotation)
+
+    # The query moved along the dragged arrow, as far as the pointer went along it.
+    direction = Rotation.from_quat(before[3:]).as_matrix()[:, axis]
+    moved = query[:3] - before[:3]
+    along = float(moved @ direction)
+    pointed = [
+        _on_axis(before[:3], direction, cam.ray((np.r_[p] - corner) / css)) for p in (start, end)
+    ]
+    expected_move = pointed[1] - pointed[0]
+    assert expected_move > 0.01, expected_move  # the drag is worth a centimetre or more
+    # The pick point lies on the arrow's pick cylinder, a few mm off its axis: 15 %.
+    assert abs(along - expected_move) < 0.15 * expected_move, (along, expected_move)
+    assert np.linalg.norm(moved - along * direction) < 0.02 * along, (moved, direction)
+    assert abs(abs(np.dot(query[3:], before[3:])) - 1) < 1e-6  # an arrow does not rotate
