@@ -108,6 +108,25 @@ def test_episode_respects_the_velocity_limit(small_model) -> None:
     assert list(ten.plan_ticks) == list(range(0, ten.ticks, 100))
 
 
+def test_the_approach_is_checked_at_every_tick(small_model) -> None:
+    """``min_clearance`` is the smallest clearance of the open hand over the recorded path, by
+    the core's check on the object where it is (one plan, so the joints stay those of tick 0);
+    a hand that starts inside the object's hull is reported as penetrating."""
+    planner = graspgmm.Planner.load(small_model)
+    t = np.arange(0, 801) * TICK
+    poses = draw_motion("conveyor", np.zeros(3), 2, 0).poses(t)
+    for start in ([0.25, -0.1, 0.15, 0, 0, 0, 1.0], [0.0, 0.0, 0.0, 0, 0, 0, 1.0]):
+        hand0 = compose_pose(poses[0], np.array(start))
+        ep = run_episode(planner, poses, hand0, None, min_ticks=400, record=True)
+        joints = ep.path[0, 14:]
+        seen = [
+            planner.check_placement(relative_pose(row[:7], row[7:14]), joints)[0]
+            for row in ep.path[1:]
+        ]
+        assert ep.min_clearance == min(seen)
+    assert ep.min_clearance < 0  # the palm at the ashtray's origin is inside it
+
+
 @pytest.mark.slow
 def test_moving_demo_writes_its_outputs_and_reruns_bit_for_bit(conveyor_runs) -> None:
     from PIL import Image

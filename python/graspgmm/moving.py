@@ -228,6 +228,11 @@ class Episode:
         Tick of each plan call and its duration (ns, through Python: wall clock).
     switches : int
         Plans whose component differed from the previous plan's.
+    min_clearance : float
+        Smallest hand-object clearance (m; negative: penetration) of the open hand along the
+        approach, by the core's geometry check at every tick (``Planner.check_placement``,
+        capped at the planner's clearance horizon). The approach itself is kinematic: this
+        says whether a real arm on that path would have hit the object on the way.
     path : ndarray, shape (ticks + 1, 7 + 7 + n_out) or None
         With ``record``: object pose, hand pose and planned joints at every tick.
     """
@@ -242,6 +247,7 @@ class Episode:
     plan_ticks: np.ndarray
     plan_ns: np.ndarray
     switches: int
+    min_clearance: float
     path: np.ndarray | None = field(default=None, repr=False)
 
     @property
@@ -309,6 +315,7 @@ def run_episode(
     plan_ticks, plan_ns = [], []
     target = planned_rel = joints = None
     component, switches, held = None, 0, 0
+    min_clearance = math.inf
     rows = [] if record else None
     k = 0
     arrived = False
@@ -327,6 +334,9 @@ def run_episode(
         if rows is not None:
             rows.append(np.r_[obj, hand, joints])
         hand = _step_toward(hand, target, dp, da)
+        # The open hand against the object where it is at the end of this tick.
+        clearance = planner.check_placement(relative_pose(object_poses[k + 1], hand), joints)[0]
+        min_clearance = min(min_clearance, clearance)
         near = (
             np.linalg.norm(hand[:3] - target[:3]) <= TRACK_POSITION_TOL
             and quat_angle(hand[3:], target[3:]) <= TRACK_ANGLE_TOL
@@ -365,6 +375,7 @@ def run_episode(
         plan_ticks=np.asarray(plan_ticks, dtype=np.int64),
         plan_ns=np.asarray(plan_ns, dtype=np.int64),
         switches=int(switches),
+        min_clearance=float(min_clearance),
         path=None if rows is None else np.array(rows),
     )
 
@@ -596,6 +607,11 @@ def run_moving(
             "closing_time_s": _stats([e.ticks * TICK for e in eps]),
             "plans": int(sum(len(e.plan_ns) for e in eps)),
             "component_switches": _stats([e.switches for e in eps]),
+            # Penetrating deeper than the judge allows at the grasp, somewhere on the way.
+            "approach_collisions": int(
+                sum(e.min_clearance < -DEFAULT_MAX_PENETRATION for e in eps)
+            ),
+            "approach_min_clearance_mm": _stats([e.min_clearance for e in eps], 1e3),
         }
         ns = np.concatenate([e.plan_ns for e in eps])
         timings[name] = {
@@ -621,6 +637,7 @@ def run_moving(
                 "planned_in_object": e.planned_in_object.tolist(),
                 "joints": e.joints.tolist(),
                 "component_switches": e.switches,
+                "approach_min_clearance_mm": 1e3 * e.min_clearance,
                 **{k: float(rows[j, EXEC_COLUMNS[k]]) for k in EXEC_FIELDS},
                 "grasped": bool(grasped[j]),
             }

@@ -200,8 +200,9 @@ def report(doc: dict) -> str:
         f"({doc['lift_mass_kg']} kg) decides.",
         "",
         "| strategy | grasped (lift) | 95% CI | three criteria | position error (mm), median / max "
-        "| angle error (°), median / max | closing time (s), median | plans |",
-        "|---|---|---|---|---|---|---|---|",
+        "| angle error (°), median / max | closing time (s), median | plans "
+        "| approach hit the object |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, label in _LABELS.items():
         s = st[name]
@@ -211,12 +212,16 @@ def report(doc: dict) -> str:
             f"| {s['success']}/{s['trials']} | {s['position_error_mm']['median']:.1f} / "
             f"{s['position_error_mm']['max']:.1f} | {s['angle_error_deg']['median']:.1f} / "
             f"{s['angle_error_deg']['max']:.1f} | {s['closing_time_s']['median']:.2f} "
-            f"| {s['plans']} |"
+            f"| {s['plans']} | {s['approach_collisions']}/{s['trials']} |"
         )
     lines += [
         "",
         "The error is between the palm and the latest planned grasp, both in the object frame, "
-        "at closing: how far the object has moved since the plan the hand follows.",
+        "at closing: how far the object has moved since the plan the hand follows. The approach "
+        "is kinematic; *approach hit the object* counts the trials whose open hand, checked by "
+        "the core's geometry check at every tick, penetrated the object by more than "
+        f"{1e3 * doc['max_penetration_m']:.0f} mm somewhere on the way (a real arm on that path "
+        "would have pushed it).",
         "",
         "Plan latency per call (`Planner.plan` through Python, `time.perf_counter_ns`, wall "
         "clock; the loop runs in simulated time, as fast as it can):",
