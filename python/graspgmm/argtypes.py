@@ -11,6 +11,7 @@ __all__ = [
     "int_range",
     "k_range",
     "nonneg_int",
+    "port_number",
     "positive_float",
     "positive_int",
     "stall_checks",
@@ -66,6 +67,17 @@ def positive_float(text: str) -> float:
     if not (v > 0 and v < float("inf")):
         raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text}")
     return v
+
+
+def port_number(text: str) -> int:
+    """A TCP port, 0..65535 (0: the system picks a free one)."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"port {port} is not in 0..65535")
+    return port
 
 
 def fraction(text: str) -> float:

@@ -248,7 +248,7 @@ def run_demo(
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``graspgmm demo``."""
-    from graspgmm.argtypes import nonneg_int, positive_int
+    from graspgmm.argtypes import nonneg_int, port_number, positive_int
     from graspgmm.moving import DEFAULT_TRIALS, MOTIONS
 
     p.add_argument(
@@ -321,7 +321,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "needs the view extra",
     )
     g.add_argument(
-        "--port", type=positive_int, default=8080, help="--view: the page's port (default 8080)"
+        "--port",
+        type=port_number,
+        default=8080,
+        help="--view: the page's port (default 8080; 0: any free port)",
     )
 
 

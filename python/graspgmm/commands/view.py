@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graspgmm.argtypes import positive_float
+from graspgmm.argtypes import port_number, positive_float
 
 __all__ = ["HELP", "NEEDS", "add_arguments", "run"]
 
@@ -20,21 +20,11 @@ DESCRIPTION_TAIL = (
 NEEDS = ("view",)
 
 
-def _port(text: str) -> int:
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 0 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"port {port} is not in 0..65535")
-    return port
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The ``graspgmm view`` options."""
     p.add_argument("model", type=Path, help="model file with geometry (graspgmm fit)")
     p.add_argument(
-        "--port", type=_port, default=8080, help="TCP port (default 8080; 0: any free port)"
+        "--port", type=port_number, default=8080, help="TCP port (default 8080; 0: any free port)"
     )
     p.add_argument(
         "--host",
