@@ -14,6 +14,7 @@ from graspgmm.fitting.export import fit_dataset
 from graspgmm.generation import run
 from graspgmm.generation.lattice import LatticeTask
 from graspgmm.outputs import sha256_file
+from graspgmm.poses import mean_grasps
 from graspgmm.scenario import ExecutorSpec
 from graspgmm.selection import (
     DEFAULT_SUCCESS_K_STEP,
@@ -24,7 +25,6 @@ from graspgmm.selection import (
     SIGMA_K_CANDIDATES,
     SUCCESS_SEED,
     choose_sigma,
-    component_mean_grasps,
     lift_min_hold_for,
     lift_rounds_for,
     prune_by_landing,
@@ -221,10 +221,10 @@ def test_components_whose_mean_grasp_fails_are_dropped(trained) -> None:
     _, data, ds = trained
     fit = fit_dataset(ds, components="cv", k_range=(1, 12), k_step=11, seed=0)
     # K = 1: the mean of the training set, de-normalized and decoded like the planner does.
-    pose, _ = component_mean_grasps(fit.model_for(1))
+    pose, _ = mean_grasps(fit.model_for(1))
     np.testing.assert_allclose(pose[0, :3], ds.hand_pose[:, :3].mean(axis=0), atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(pose[:, 3:], axis=1), 1.0)
-    poses, outs = component_mean_grasps(fit.model_for(12))
+    poses, outs = mean_grasps(fit.model_for(12))
     masks = validate_components(fit, data, ks=[12])
     full = fit.fits.gmms[12]
     keep = masks[12]

@@ -15,8 +15,9 @@ from scipy.spatial.transform import Rotation
 
 import graspgmm
 from graspgmm.cli import main
+from graspgmm.poses import mean_grasps
 from graspgmm.view import COLORS, GraspViewer, ViewError, plan_status
-from graspgmm.view.shapes import compose, mean_grasps, pose_from_rpy_deg, rpy_deg_of
+from graspgmm.view.shapes import compose, pose_from_rpy_deg, rpy_deg_of
 
 
 @pytest.fixture(scope="module")

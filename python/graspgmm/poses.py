@@ -12,7 +12,9 @@ import math
 
 import numpy as np
 
-__all__ = ["angle", "compose", "quat_conj", "quat_mul", "relative", "rotate"]
+import graspgmm
+
+__all__ = ["angle", "compose", "mean_grasps", "quat_conj", "quat_mul", "relative", "rotate"]
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -65,3 +67,33 @@ def relative(frame: np.ndarray, pose: np.ndarray) -> np.ndarray:
     q = quat_mul(qi, pose[3:])
     q = q / np.linalg.norm(q)
     return np.r_[rotate(qi, pose[:3] - frame[:3]), q if q[3] >= 0 else -q]
+
+
+def mean_grasps(model: graspgmm.GmmModel) -> tuple[np.ndarray, np.ndarray]:
+    """Each component's mean as a grasp: palm pose in the object frame and model outputs.
+
+    The means are normalized, ``x = z · scale + mean`` (docs/model-format.md); the query's
+    orientation is decoded by the planner's own code (:func:`graspgmm.decode_orientation`).
+
+    Parameters
+    ----------
+    model : graspgmm.GmmModel
+        With an orientation encoding (position, encoded orientation, then the outputs).
+
+    Returns
+    -------
+    poses : ndarray, shape (K, 7)
+    outputs : ndarray, shape (K, n_outputs)
+
+    Raises
+    ------
+    graspgmm.ModelError
+        When the model has no orientation encoding (its queries are no poses).
+    """
+    enc = model.orientation_encoding
+    if enc is None:
+        raise graspgmm.ModelError("the model has no orientation encoding: its means are no poses")
+    x = model.means * model.scale + model.mean
+    q = x[:, model.query_dims]
+    quat = graspgmm.decode_orientation(q[:, 3:], enc)
+    return np.c_[q[:, :3], quat], x[:, model.output_dims]

@@ -15,6 +15,7 @@ from graspgmm.evaluation.evaluate import (
     planned_runs,
     planned_success,
 )
+from graspgmm.poses import mean_grasps
 from graspgmm.scenario import DEFAULT_MAX_PENETRATION, ExecutorSpec
 from graspgmm.sim.judge import EXEC_COLUMNS, execute_all, passes_criteria
 
@@ -42,28 +43,6 @@ DEFAULT_LIFT_PRUNE_QUERIES = {"barrett": 600, "icub": 200}
 def lift_prune_queries_for(hand) -> int:
     """The lift pruning's default queries for ``hand`` (0, off, for a hand without one)."""
     return DEFAULT_LIFT_PRUNE_QUERIES.get(str(hand), 0)
-
-
-def component_mean_grasps(model) -> tuple[np.ndarray, np.ndarray]:
-    """Each component's mean as a grasp: palm pose (object frame) and model outputs.
-
-    Parameters
-    ----------
-    model : graspgmm.GmmModel
-        With an orientation encoding (position, encoded orientation, then the outputs).
-
-    Returns
-    -------
-    poses : ndarray, shape (K, 7)
-    outputs : ndarray, shape (K, n_out)
-    """
-    enc = model.orientation_encoding
-    if enc is None:
-        raise EvaluationError("the model has no orientation encoding: its means are no poses")
-    x = model.means * model.scale + model.mean  # physical units: z * scale + mean
-    q = x[:, model.query_dims]
-    quat = graspgmm.decode_orientation(q[:, 3:], enc)
-    return np.c_[q[:, :3], quat], x[:, model.output_dims]
 
 
 def validate_components(
@@ -102,7 +81,7 @@ def validate_components(
     fit_result.component_masks.clear()
     models = [fit_result.model_for(k) for k in ks]
     _, _, ds, _ = load_inputs(None, dataset_path, models[0])
-    grasps = [component_mean_grasps(m) for m in models]
+    grasps = [mean_grasps(m) for m in models]
     poses = np.concatenate([g[0] for g in grasps])
     outputs = np.concatenate([g[1] for g in grasps])
     spec = ExecutorSpec.from_metadata(ds.metadata, max_penetration)

@@ -21,7 +21,6 @@ __all__ = [
     "compose",
     "format_pose",
     "hull_mesh",
-    "mean_grasps",
     "merge_meshes",
     "open_outputs",
     "pose_from_rpy_deg",
@@ -112,27 +111,6 @@ def merge_meshes(meshes: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarra
     vertices = np.concatenate([v for v, _ in meshes])
     faces = np.concatenate([f + o for (_, f), o in zip(meshes, offsets, strict=True)])
     return vertices, faces
-
-
-def mean_grasps(model: graspgmm.GmmModel) -> tuple[np.ndarray, np.ndarray]:
-    """Each component's mean as a grasp: palm pose in the object frame and model outputs.
-
-    The means are normalized (``x = z · scale + mean``, docs/model-format.md); the query's
-    position is metres and its orientation the model's encoding, decoded by the planner's code.
-
-    Returns
-    -------
-    poses : ndarray, shape (K, 7)
-    outputs : ndarray, shape (K, n_outputs)
-    """
-    enc = model.orientation_encoding
-    if enc is None:
-        raise ValueError("the model has no orientation encoding: its means are no poses")
-    x = model.means * model.scale + model.mean
-    q = x[:, model.query_dims]
-    quat = graspgmm.decode_orientation(q[:, 3:], enc)
-    quat = np.where(quat[:, 3:] < 0, -quat, quat)
-    return np.c_[q[:, :3], quat], x[:, model.output_dims]
 
 
 def open_outputs(model: graspgmm.GmmModel) -> np.ndarray:

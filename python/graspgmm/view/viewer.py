@@ -22,12 +22,12 @@ import numpy as np
 import viser
 
 import graspgmm
+from graspgmm.poses import mean_grasps
 from graspgmm.view.shapes import (
     IDENTITY,
     compose,
     format_pose,
     hull_mesh,
-    mean_grasps,
     merge_meshes,
     open_outputs,
     pose_from_rpy_deg,
