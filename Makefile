@@ -6,7 +6,7 @@ STAMP := .setup-stamp
 LOCK := requirements/lock.txt
 UV_VERSION := 0.13.15
 
-.PHONY: setup demo test test-rust test-python lint bench fuzz lock wheel wheel-check same-outputs clean
+.PHONY: setup demo test test-rust test-python lint bench bench-bound fuzz lock wheel wheel-check same-outputs clean
 
 # System packages, then the package itself in editable mode (this builds the Rust extension in
 # release mode) with every extra, all at the versions of $(LOCK).
@@ -70,6 +70,17 @@ wheel-check: wheel
 bench: setup
 	cargo bench -p gmm-core --bench planner
 	$(PYTHON) benches/bench_python.py
+
+# The timing bound on every Table I row (docs/timing.md): inputs from benches/prepare_bound.py
+# (models fitted at fixed K, evaluator queries; TABLE=a graspgmm table --out folder to reuse its
+# datasets, GRASPIT=the GraspIt! meshes for those rows), then 10M checked and unchecked calls per
+# row; the README's timing table is rewritten from the run.
+BOUND_DIR ?= target/bench-bound
+bench-bound: setup
+	$(PYTHON) benches/prepare_bound.py --out $(BOUND_DIR) $(if $(TABLE),--table $(TABLE),) \
+		$(if $(GRASPIT),--graspit-dir $(GRASPIT),--rows table)
+	GRASPGMM_BOUND_DIR=$(abspath $(BOUND_DIR)) GRASPGMM_BOUND_README=$(abspath README.md),$(abspath docs/timing.md) \
+		cargo bench -p gmm-core --bench bound
 
 # The loader and planner fuzz harness (crates/gmm-core/examples/fuzz.rs): FUZZ_INPUTS seeded
 # inputs; prints inputs, accepted, rejected by error kind, panics and NaN answers.

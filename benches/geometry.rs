@@ -16,7 +16,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{criterion_group, BenchmarkId, Criterion};
-use gmm_core::synthetic::{random_pose_model, toy_geometry, SplitMix64};
+use gmm_core::synthetic::{random_hand_poses, random_pose_model, toy_geometry};
 use gmm_core::{GmmModel, OrientationEncoding, Planner, PlannerConfig, Workspace};
 
 const OBJECT: [f64; 7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
@@ -36,15 +36,7 @@ fn load() -> (String, GmmModel, Vec<[f64; 7]>) {
             let model = random_pose_model(55, OrientationEncoding::Rot6, 1, 7)
                 .with_geometry(Some(toy_geometry(1)))
                 .expect("toy geometry fits");
-            let mut rng = SplitMix64::new(11);
-            let poses = (0..2000)
-                .map(|_| {
-                    let q = [rng.normal(), rng.normal(), rng.normal(), rng.normal()];
-                    let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-                    let p = [0.15 * rng.normal(), 0.15 * rng.normal(), 0.15 * rng.normal()];
-                    [p[0], p[1], p[2], q[0] / n, q[1] / n, q[2] / n, q[3] / n]
-                })
-                .collect();
+            let poses = random_hand_poses(2000, 0.15, 11);
             (
                 "synthetic toy hand + cube (set GRASPGMM_BENCH_MODEL)".into(),
                 model,

@@ -141,6 +141,8 @@ def test_batch_returns_the_check_fields_of_single_plans(barrett_cylinder):
         assert g.checked
         assert g.collision_free == bool(batch.collision_free[i])
         assert g.attempts == batch.attempts[i] and g.checks == batch.checks[i]
+        assert g.narrow_phase == batch.narrow_phase[i] > 0
+        assert g.budget_exhausted == bool(batch.budget_exhausted[i])
         np.testing.assert_allclose(g.clearance, batch.clearance[i], atol=1e-12)
         np.testing.assert_allclose(g.hand_pose, batch.hand_pose[i], atol=1e-12)
         np.testing.assert_allclose(g.fingertip_distances, batch.fingertip_distances[i], atol=1e-12)
@@ -188,3 +190,27 @@ def test_geometry_round_trips_and_bad_geometry_names_the_field(barrett_cylinder,
         graspgmm.Planner(model, max_attempts=0)
     with pytest.raises(graspgmm.GraspGmmError):
         graspgmm.Planner(model, backoff_steps=9)
+
+
+def test_narrow_phase_budget_bounds_the_check_and_never_claims_free(barrett_cylinder):
+    _, _, model = barrett_cylinder
+    rng = np.random.default_rng(5)
+    poses = np.c_[rng.normal(scale=0.1, size=(200, 3)), rng.normal(size=(200, 4))]
+    poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
+    full = graspgmm.Planner(model, max_attempts=4, max_narrow_phase=2**20)
+    tight = graspgmm.Planner(model, max_attempts=4, max_narrow_phase=3)
+    assert tight.max_narrow_phase == 3
+    spent = 0
+    for pose in poses:
+        g_full, g = full.plan(pose, IDENTITY), tight.plan(pose, IDENTITY)
+        assert not g_full.budget_exhausted and g_full.narrow_phase > 0
+        if g.budget_exhausted:
+            spent += 1
+            assert g.collision_free is False
+        else:
+            np.testing.assert_array_equal(g.hand_pose, g_full.hand_pose)
+            assert g.collision_free == g_full.collision_free
+            assert g.narrow_phase == g_full.narrow_phase
+    assert 0 < spent < len(poses)
+    with pytest.raises(graspgmm.ConfigError, match="max_narrow_phase"):
+        graspgmm.Planner(model, max_narrow_phase=0)

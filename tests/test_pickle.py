@@ -30,10 +30,12 @@ SETTINGS = {
     "clearance_horizon": 6e-3,
     "backoff_steps": 1,
     "backoff_margin": 1.5e-3,
+    "max_narrow_phase": 40,
 }
 GRASP_FIELDS = (
     "hand_pose joints joints_cov projected nearest_component mahalanobis membership checked "
-    "collision_free clearance attempts checks component backoff fingertip_distances"
+    "collision_free clearance attempts checks component backoff narrow_phase budget_exhausted "
+    "fingertip_distances"
 ).split()
 
 
@@ -252,6 +254,8 @@ def test_inconsistent_pickled_results_are_refused(plain_model) -> None:
         ("backoff_steps", -1, "from 0 to 8, got -1"),
         ("backoff_steps", 9, "from 0 to 8, got 9"),
         ("backoff_steps", -(2**64), f"from 0 to 8, got {-(2**64)}"),
+        ("max_narrow_phase", 0, "from 1 to 1048576, got 0"),
+        ("max_narrow_phase", 2**20 + 1, f"from 1 to 1048576, got {2**20 + 1}"),
         ("sigma", -1.0, "sigma"),
         ("sigma", float("nan"), "sigma"),
         ("sigma", "one", "`sigma` must be a number, got 'one'"),

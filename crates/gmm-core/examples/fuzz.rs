@@ -286,6 +286,7 @@ fn config_once(fx: &Fixtures, rng: &mut SplitMix64) -> Outcome {
         clearance_horizon: pick(rng, 5e-3),
         backoff_steps: (rng.next_u64() % 11) as usize,
         backoff_margin: pick(rng, 2e-3),
+        max_narrow_phase: (rng.next_u64() % 200) as usize,
     };
     match Planner::with_config(p.model().clone(), config) {
         Ok(planner) => {

@@ -33,7 +33,8 @@ unsafe fn store(b: &mut Block, v: (__m256d, __m256d)) {
 }
 
 /// `d2[b] = Σ_i (m[b·dq + i] + Σ_{j≤i} w[b·tri + t(i,j)] q_j)²` for every block `b`: the squared
-/// whitened distance `|W_k q − W_k μ_k|²` of eight components at once.
+/// whitened distance `|W_k q − W_k μ_k|²` of eight components at once; the whitened residuals
+/// `W_k q − W_k μ_k` go to `resid` (`dq` entries per block).
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA.
@@ -43,15 +44,64 @@ pub(crate) unsafe fn mahalanobis_sq(
     neg_white_mean: &[Block],
     q: &[f64],
     d2: &mut [Block],
+    resid: &mut [Block],
 ) {
     // The common query sizes get fully unrolled loops: 3 + 3 (Euler), 3 + 4 (axis-angle), 3 + 6 (rot6).
     // SAFETY: forwarded under the same contract.
     unsafe {
         match q.len() {
-            6 => mahalanobis_sq_n::<6>(whitening, neg_white_mean, q, d2),
-            7 => mahalanobis_sq_n::<7>(whitening, neg_white_mean, q, d2),
-            9 => mahalanobis_sq_n::<9>(whitening, neg_white_mean, q, d2),
-            _ => mahalanobis_sq_n::<0>(whitening, neg_white_mean, q, d2),
+            6 => mahalanobis_sq_n::<6>(whitening, neg_white_mean, q, d2, resid),
+            7 => mahalanobis_sq_n::<7>(whitening, neg_white_mean, q, d2, resid),
+            9 => mahalanobis_sq_n::<9>(whitening, neg_white_mean, q, d2, resid),
+            _ => mahalanobis_sq_n::<0>(whitening, neg_white_mean, q, d2, resid),
+        }
+    }
+}
+
+/// `d2[b] = Σ_i (a · resid[b·dq + i] + (1 − a) · pair[b·dq + i])²` for every block `b`: the
+/// squared whitened distance of the point `μ + a (q − μ)` on a segment, from the residuals of `q`
+/// and the residuals `W_k (μ − μ_k)` of the segment's end.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub(crate) unsafe fn segment_sq(a: f64, resid: &[Block], pair: &[Block], dq: usize, d2: &mut [Block]) {
+    // SAFETY: forwarded under the same contract.
+    unsafe {
+        match dq {
+            6 => segment_sq_n::<6>(a, resid, pair, dq, d2),
+            7 => segment_sq_n::<7>(a, resid, pair, dq, d2),
+            9 => segment_sq_n::<9>(a, resid, pair, dq, d2),
+            _ => segment_sq_n::<0>(a, resid, pair, dq, d2),
+        }
+    }
+}
+
+#[inline(always)]
+unsafe fn segment_sq_n<const DQ: usize>(
+    a: f64,
+    resid: &[Block],
+    pair: &[Block],
+    dq: usize,
+    d2: &mut [Block],
+) {
+    let dq = if DQ == 0 { dq } else { DQ };
+    // SAFETY: the caller guarantees AVX2 + FMA.
+    let (av, bv) = unsafe { (_mm256_set1_pd(a), _mm256_set1_pd(1.0 - a)) };
+    let blocks = resid.chunks_exact(dq).zip(pair.chunks_exact(dq));
+    for (out, (r, u)) in d2.iter_mut().zip(blocks) {
+        // SAFETY: the caller guarantees AVX2 + FMA; loads and stores stay inside Blocks.
+        unsafe {
+            let (mut s0, mut s1) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+            for i in 0..dq {
+                let (r0, r1) = load(&r[i]);
+                let (u0, u1) = load(&u[i]);
+                let x0 = _mm256_fmadd_pd(av, r0, _mm256_mul_pd(bv, u0));
+                let x1 = _mm256_fmadd_pd(av, r1, _mm256_mul_pd(bv, u1));
+                s0 = _mm256_fmadd_pd(x0, x0, s0);
+                s1 = _mm256_fmadd_pd(x1, x1, s1);
+            }
+            store(out, (s0, s1));
         }
     }
 }
@@ -63,12 +113,13 @@ unsafe fn mahalanobis_sq_n<const DQ: usize>(
     neg_white_mean: &[Block],
     q: &[f64],
     d2: &mut [Block],
+    resid: &mut [Block],
 ) {
     let dq = if DQ == 0 { q.len() } else { DQ };
     let q = &q[..dq];
     let tq = dq * (dq + 1) / 2;
     let blocks = whitening.chunks_exact(tq).zip(neg_white_mean.chunks_exact(dq));
-    for (out, (w, m)) in d2.iter_mut().zip(blocks) {
+    for ((out, res), (w, m)) in d2.iter_mut().zip(resid.chunks_exact_mut(dq)).zip(blocks) {
         // SAFETY: the caller guarantees AVX2 + FMA; loads and stores stay inside Blocks.
         unsafe {
             let (mut s0, mut s1) = (_mm256_setzero_pd(), _mm256_setzero_pd());
@@ -82,6 +133,7 @@ unsafe fn mahalanobis_sq_n<const DQ: usize>(
                     a1 = _mm256_fmadd_pd(r1, qv, a1);
                     t += 1;
                 }
+                store(&mut res[i], (a0, a1));
                 s0 = _mm256_fmadd_pd(a0, a0, s0);
                 s1 = _mm256_fmadd_pd(a1, a1, s1);
             }

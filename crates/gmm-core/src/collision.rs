@@ -8,6 +8,12 @@
 //! Cost control: a link hull is tested against an object hull only when their axis-aligned
 //! boxes (object frame) come within the clearance horizon; only such pairs run GJK, and only
 //! penetrating pairs run EPA. Clearances beyond the horizon are reported as the horizon.
+//!
+//! Work bound: every GJK and EPA run (a *narrow-phase call*, each capped by parry at 100
+//! iterations) is counted in the workspace, and a scan starts no new pair once the budget set by
+//! [`CheckWorkspace::set_budget`] is spent ([`CheckWorkspace::budget_exhausted`]). One pair costs
+//! at most [`MAX_CALLS_PER_PAIR`] calls, so a budget of `B` allows at most
+//! `B − 1 + MAX_CALLS_PER_PAIR` calls per scan sequence.
 
 use parry3d_f64::math::{Pose, Vector};
 use parry3d_f64::query::epa::EPA;
@@ -18,6 +24,52 @@ use crate::error::ModelError;
 use crate::geometry::GeometrySpec;
 use crate::hull::{Hull, Warm};
 use crate::kinematics::KinematicChain;
+
+/// Flushes subnormal numbers to zero (x86-64's MXCSR FTZ and DAZ bits) on this thread while it
+/// lives, then restores the caller's floating-point mode. GJK and EPA on near-touching hulls make
+/// subnormal intermediates, and each costs a microcode assist of about a hundred cycles: on the
+/// iCub models a checked plan took about a quarter longer without this. Values that small
+/// (below 2.2e-308 m) cannot change a distance.
+pub(crate) struct FlushSubnormals {
+    #[cfg(target_arch = "x86_64")]
+    saved: u32,
+}
+
+impl FlushSubnormals {
+    /// FTZ (bit 15) and DAZ (bit 6) of MXCSR.
+    #[cfg(target_arch = "x86_64")]
+    const BITS: u32 = 0x8040;
+
+    #[inline]
+    pub(crate) fn new() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let mut saved = 0u32;
+            // SAFETY: stmxcsr stores the 4-byte MXCSR register into `saved`, a valid u32.
+            unsafe { std::arch::asm!("stmxcsr [{}]", in(reg) &mut saved, options(nostack, preserves_flags)) };
+            let flushed = saved | Self::BITS;
+            // SAFETY: ldmxcsr loads a valid MXCSR value (the current one with FTZ and DAZ set;
+            // no reserved bit changes).
+            unsafe {
+                std::arch::asm!("ldmxcsr [{}]", in(reg) &flushed, options(nostack, readonly, preserves_flags))
+            };
+            Self { saved }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        Self {}
+    }
+}
+
+impl Drop for FlushSubnormals {
+    #[inline]
+    fn drop(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: restores the MXCSR value read in `new`.
+        unsafe {
+            std::arch::asm!("ldmxcsr [{}]", in(reg) &self.saved, options(nostack, readonly, preserves_flags))
+        };
+    }
+}
 
 /// A hull scaled about an interior point: `support(d) = c + s (support_hull(d) − c)`.
 struct Scaled<'a, S> {
@@ -36,6 +88,10 @@ impl<S: SupportMap> SupportMap for Scaled<'_, S> {
 /// Penetration levels, in multiples of the tolerance, tested with eroded link hulls: a colliding
 /// placement's depth is known to exceed the deepest level whose eroded hull still intersects.
 const DEPTH_LEVELS: [f64; 3] = [1.0, 4.0, 16.0];
+
+/// Most narrow-phase calls one link-object pair can cost in [`HandObjectGeometry::clearance_at_links`]:
+/// GJK, then either the eroded-hull levels (up to 3 GJK, ending the scan) or one eroded GJK and EPA.
+pub const MAX_CALLS_PER_PAIR: usize = 1 + DEPTH_LEVELS.len();
 
 /// A hand's chain and hulls and an object's hulls, compiled for queries.
 #[derive(Debug, Clone)]
@@ -63,6 +119,12 @@ pub struct CheckWorkspace {
     epa: EPA,
     /// Candidate pairs `(score, link hull, object hull)` of one check; capacity for all pairs.
     pairs: Vec<(f64, u32, u32)>,
+    /// Narrow-phase calls (GJK and EPA runs) since the last [`CheckWorkspace::set_budget`].
+    narrow: usize,
+    /// A scan starts no new pair once `narrow` reaches it.
+    budget: usize,
+    /// A scan stopped early because the budget was spent.
+    exhausted: bool,
 }
 
 impl Clone for CheckWorkspace {
@@ -76,6 +138,9 @@ impl Clone for CheckWorkspace {
             erosion_simplex: self.erosion_simplex.clone(),
             epa: EPA::new(),
             pairs: Vec::with_capacity(self.pairs.capacity()),
+            narrow: self.narrow,
+            budget: self.budget,
+            exhausted: self.exhausted,
         };
         ws.warm_up();
         ws
@@ -102,6 +167,9 @@ impl CheckWorkspace {
             erosion_simplex: VoronoiSimplex::new(),
             epa: EPA::new(),
             pairs: Vec::with_capacity(geometry.link_hulls.len() * geometry.object.len()),
+            narrow: 0,
+            budget: usize::MAX,
+            exhausted: false,
         };
         ws.warm_up();
         ws
@@ -124,6 +192,29 @@ impl CheckWorkspace {
                 &mut self.epa,
             );
         }
+    }
+
+    /// Resets the narrow-phase count and lets the following scans start pairs until `budget`
+    /// calls have run (`usize::MAX`, the default, for no limit).
+    #[inline]
+    pub fn set_budget(&mut self, budget: usize) {
+        self.narrow = 0;
+        self.budget = budget;
+        self.exhausted = false;
+    }
+
+    /// Narrow-phase calls (GJK and EPA runs, each at most 100 iterations) since the last
+    /// [`set_budget`](Self::set_budget), fingertip distances included.
+    #[inline]
+    pub fn narrow_phase_calls(&self) -> usize {
+        self.narrow
+    }
+
+    /// Whether a scan since the last [`set_budget`](Self::set_budget) stopped before testing
+    /// every pair: its clearance is then an upper bound, not a verdict.
+    #[inline]
+    pub fn budget_exhausted(&self) -> bool {
+        self.exhausted
     }
 
     /// Whether this workspace was made for `geometry` (same numbers of joints, links, fingertips).
@@ -183,7 +274,8 @@ fn epa_depth<G1: SupportMap + ?Sized, G2: SupportMap + ?Sized>(
 }
 
 /// Signed distance between `g1` and `g2` (pose of `g2` in `g1`'s frame: `pos12`), or `None` when
-/// it exceeds `max_dist`. Negative: penetration depth by EPA.
+/// it exceeds `max_dist`. Negative: penetration depth by EPA. Also the narrow-phase calls run
+/// (1, or 2 with EPA).
 #[inline]
 fn signed_distance<G1: SupportMap + ?Sized, G2: SupportMap + ?Sized>(
     pos12: &Pose,
@@ -193,11 +285,11 @@ fn signed_distance<G1: SupportMap + ?Sized, G2: SupportMap + ?Sized>(
     init_dir: Vector,
     simplex: &mut VoronoiSimplex,
     epa: &mut EPA,
-) -> Option<f64> {
+) -> (Option<f64>, usize) {
     match gjk(pos12, g1, g2, max_dist, true, init_dir, simplex) {
-        GJKResult::ClosestPoints(p1, p2, n) => Some((p2 - p1).dot(n)),
-        GJKResult::Intersection => Some(epa_depth(pos12, g1, g2, simplex, epa)),
-        GJKResult::Proximity(_) | GJKResult::NoIntersection(_) => None,
+        GJKResult::ClosestPoints(p1, p2, n) => (Some((p2 - p1).dot(n)), 1),
+        GJKResult::Intersection => (Some(epa_depth(pos12, g1, g2, simplex, epa)), 2),
+        GJKResult::Proximity(_) | GJKResult::NoIntersection(_) => (None, 1),
     }
 }
 
@@ -295,6 +387,10 @@ impl HandObjectGeometry {
     /// no EPA needed), then by 4 and 16 times the tolerance, and the result is minus the deepest
     /// level that still meets it, a lower bound on the depth. This bounds the cost of colliding
     /// placements, which the fallback meets most.
+    ///
+    /// Once the workspace's budget is spent ([`CheckWorkspace::set_budget`]) no further pair is
+    /// started and [`CheckWorkspace::budget_exhausted`] is set; the result is then the smallest
+    /// distance among the pairs tested.
     pub fn clearance_at_links(&self, horizon: f64, tolerance: f64, ws: &mut CheckWorkspace) -> f64 {
         let CheckWorkspace {
             links,
@@ -302,6 +398,9 @@ impl HandObjectGeometry {
             erosion_simplex,
             epa,
             pairs,
+            narrow,
+            budget,
+            exhausted,
             ..
         } = ws;
         // Broad phase: pairs whose boxes and balls come within the horizon, the most overlapping
@@ -333,23 +432,30 @@ impl HandObjectGeometry {
             if gap > best {
                 continue;
             }
+            if *narrow >= *budget {
+                *exhausted = true;
+                return best;
+            }
             let (link, hull) = &self.link_hulls[li as usize];
             let o = &self.object[oi as usize];
             let pos12 = links[*link].inverse();
             // Start GJK along the line between the two hulls' centres (link frame).
             let dir = pos12.transform_point(o.center) - hull.center;
             let (g1, g2) = (Warm::new(&hull.shape), Warm::new(&o.shape));
+            *narrow += 1;
             match gjk(&pos12, &g1, &g2, best, true, dir, simplex) {
                 GJKResult::ClosestPoints(p1, p2, n) => best = best.min((p2 - p1).dot(n)),
                 GJKResult::Intersection => {
-                    let depth =
+                    let (depth, calls) =
                         Self::depth_level(hull, &pos12, &g1, &g2, tolerance, simplex, erosion_simplex);
+                    *narrow += calls;
                     if depth > 0.0 {
                         // At least `depth` deep: reported a hair beyond it, so that a level
                         // equal to the tolerance still reads as colliding.
                         return -depth * (1.0 + 1e-9) - 1e-12;
                     }
                     // Shallow: EPA says whether it is within the tolerance.
+                    *narrow += 1;
                     best = best.min(epa_depth(&pos12, &g1, &g2, simplex, epa));
                     if best < -tolerance {
                         return best;
@@ -362,7 +468,7 @@ impl HandObjectGeometry {
     }
 
     /// The deepest of [`DEPTH_LEVELS`] (times `tolerance`) at which the eroded link hull still
-    /// meets the object hull, or 0 when even the first does not.
+    /// meets the object hull, or 0 when even the first does not; and the GJK runs it took.
     #[inline]
     fn depth_level(
         hull: &Hull,
@@ -372,13 +478,14 @@ impl HandObjectGeometry {
         tolerance: f64,
         intersection: &VoronoiSimplex,
         simplex: &mut VoronoiSimplex,
-    ) -> f64 {
+    ) -> (f64, usize) {
         // Warm start: the simplex that proved the hulls intersect, its link-hull points scaled
         // like the hull (a scaled support point is the scaled hull's support point along the
         // same direction). While it still encloses the origin, GJK stops at its first projection.
         simplex.clone_from(intersection);
         let mut prev_scale = 1.0;
         let mut level = 0.0;
+        let mut calls = 0;
         for k in DEPTH_LEVELS {
             let t = k * tolerance.max(1e-6);
             let scale = 1.0 - t / hull.inradius;
@@ -396,12 +503,13 @@ impl HandObjectGeometry {
                 p.point = p.orig1 - p.orig2;
             });
             prev_scale = scale;
+            calls += 1;
             if gjk::closest_points(pos12, &eroded, object, 0.0, false, simplex) != GJKResult::Intersection {
                 break;
             }
             level = t;
         }
-        level
+        (level, calls)
     }
 
     /// Signed distance of each fingertip point to the object at the link poses in `ws`, into
@@ -413,6 +521,7 @@ impl HandObjectGeometry {
             fingertips,
             simplex,
             epa,
+            narrow,
             ..
         } = ws;
         for (out, (link, point)) in fingertips.iter_mut().zip(&self.fingertips) {
@@ -437,7 +546,9 @@ impl HandObjectGeometry {
                 let max = if best.is_finite() { best.max(0.0) } else { f64::MAX };
                 let dir = p - o.center;
                 let hull = Warm::new(&o.shape);
-                if let Some(d) = signed_distance(&Pose::IDENTITY, &hull, &tip, max, dir, simplex, epa) {
+                let (d, calls) = signed_distance(&Pose::IDENTITY, &hull, &tip, max, dir, simplex, epa);
+                *narrow += calls;
+                if let Some(d) = d {
                     best = best.min(d);
                 }
             }
@@ -557,7 +668,7 @@ mod tests {
             }
             intersecting += 1;
             let tolerance = 5e-4;
-            let warm =
+            let (warm, _) =
                 HandObjectGeometry::depth_level(&link, &pos12, &g1, &g2, tolerance, &simplex, &mut erosion);
             let cold = cold_depth_level(&link, &pos12, &object, tolerance);
             assert_eq!(warm, cold, "warm {warm} vs cold {cold}");

@@ -14,7 +14,9 @@
 //!    forward kinematics, parry's GJK/EPA between link hulls and object hulls) and a **bounded
 //!    fallback** to the next-nearest components when it collides ([`PlannerConfig`],
 //!    [`CheckOutcome`]); still allocation-free, at most
-//!    `max_attempts · (backoff_steps + 1)` checks per query.
+//!    `max_attempts · (backoff_steps + 1)` checks and `max_narrow_phase` GJK/EPA runs (plus one
+//!    pair's and the fingertips') per query: [`Planner::work_bound`] states the most work a plan
+//!    can do, and a plan that spends its budget says so instead of claiming a free grasp.
 //!
 //! ```
 //! use gmm_core::{synthetic, OrientationEncoding, Planner, Workspace};
@@ -52,7 +54,7 @@ pub mod planner;
 pub mod synthetic;
 
 pub use batch::{plan_batch, time_plans, GraspBatch};
-pub use collision::{CheckWorkspace, HandObjectGeometry};
+pub use collision::{CheckWorkspace, HandObjectGeometry, MAX_CALLS_PER_PAIR};
 pub use encoding::{
     pose_from_slice, pose_to_array, OrientationEncoding, MAX_POSITION, QUATERNION_NORM_TOLERANCE,
 };
@@ -62,6 +64,7 @@ pub use model::{
     GmmModel, Metadata, Normalization, MAX_MEAN, MAX_MODEL_BYTES, MAX_SCALE, MIN_SCALE, SCHEMA_VERSION,
 };
 pub use planner::{
-    CheckOutcome, Grasp, Planner, PlannerConfig, QueryPlan, Workspace, MAX_ATTEMPTS, MAX_BACKOFF_STEPS,
-    MAX_DISTANCE_SETTING, MAX_QUERY,
+    CheckOutcome, Grasp, Planner, PlannerConfig, QueryPlan, WorkBound, Workspace, DEFAULT_NARROW_PHASE,
+    MAX_ATTEMPTS, MAX_BACKOFF_STEPS, MAX_DISTANCE_SETTING, MAX_NARROW_PHASE, MAX_QUERY,
+    NARROW_PHASE_ITERATIONS,
 };

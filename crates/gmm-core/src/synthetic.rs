@@ -115,6 +115,24 @@ fn box_points(center: [f64; 3], half: [f64; 3]) -> Vec<[f64; 3]> {
     v
 }
 
+/// `n` hand poses `(x, y, z, qx, qy, qz, qw)`: positions normal with standard deviation `spread`
+/// (m) on each axis, orientations uniform on SO(3) (a normalized Gaussian quaternion).
+pub fn random_hand_poses(n: usize, spread: f64, seed: u64) -> Vec<[f64; 7]> {
+    let mut rng = SplitMix64::new(seed);
+    (0..n)
+        .map(|_| {
+            let q = [rng.normal(), rng.normal(), rng.normal(), rng.normal()];
+            let m = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let p = [
+                spread * rng.normal(),
+                spread * rng.normal(),
+                spread * rng.normal(),
+            ];
+            [p[0], p[1], p[2], q[0] / m, q[1] / m, q[2] / m, q[3] / m]
+        })
+        .collect()
+}
+
 /// A three-fingered toy hand (box links, Barrett-like proportions, hand name `"synthetic"`)
 /// and a 10 cm cube at the object origin, for a model with `dout ≥ 1` outputs: output 0 spreads
 /// fingers 1 and 2 (finger 2 follows, mirrored), further outputs flex the fingers.

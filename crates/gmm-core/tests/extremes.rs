@@ -162,6 +162,7 @@ proptest! {
             clearance_horizon: horizon,
             backoff_steps: backoff,
             backoff_margin: margin,
+            ..PlannerConfig::default()
         };
         match Planner::with_config(model, config) {
             Ok(p) => {

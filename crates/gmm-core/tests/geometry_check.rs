@@ -1,8 +1,11 @@
-//! The plan-time geometry check and its bounded fallback (issue 7), on the synthetic toy hand and
-//! a 10 cm cube: invariants that hold whatever the model learned.
+//! The plan-time geometry check, its bounded fallback (issue 7) and its work bound (issue 25), on
+//! the synthetic toy hand and a 10 cm cube: invariants that hold whatever the model learned.
 
-use gmm_core::synthetic::{random_pose_model, toy_geometry, SplitMix64};
-use gmm_core::{GmmModel, OrientationEncoding, Planner, PlannerConfig, Workspace};
+use gmm_core::synthetic::{random_hand_poses, random_pose_model, toy_geometry};
+use gmm_core::{
+    GmmModel, OrientationEncoding, Planner, PlannerConfig, Workspace, DEFAULT_NARROW_PHASE,
+    MAX_CALLS_PER_PAIR, MAX_NARROW_PHASE,
+};
 
 fn model(k: usize, dout: usize) -> GmmModel {
     random_pose_model(k, OrientationEncoding::AxisAngle, dout, 7)
@@ -11,23 +14,20 @@ fn model(k: usize, dout: usize) -> GmmModel {
 }
 
 fn poses(n: usize, seed: u64) -> Vec<[f64; 7]> {
-    let mut rng = SplitMix64::new(seed);
-    (0..n)
-        .map(|_| {
-            let q = [rng.normal(), rng.normal(), rng.normal(), rng.normal()];
-            let m = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-            let p = [0.15 * rng.normal(), 0.15 * rng.normal(), 0.15 * rng.normal()];
-            [p[0], p[1], p[2], q[0] / m, q[1] / m, q[2] / m, q[3] / m]
-        })
-        .collect()
+    random_hand_poses(n, 0.15, seed)
 }
 
 const OBJECT: [f64; 7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
 
 fn planner(m: &GmmModel, attempts: usize, backoff: usize) -> Planner {
+    budgeted(m, attempts, backoff, DEFAULT_NARROW_PHASE)
+}
+
+fn budgeted(m: &GmmModel, attempts: usize, backoff: usize, budget: usize) -> Planner {
     let config = PlannerConfig {
         max_attempts: attempts,
         backoff_steps: backoff,
+        max_narrow_phase: budget,
         ..Default::default()
     };
     Planner::with_config(m.clone(), config).unwrap()
@@ -199,4 +199,61 @@ fn geometry_round_trips_through_json_and_bad_sections_name_their_field() {
     assert!(e.contains("synthetic"), "{e}");
     let text = m.to_json().replace("\"follow\": 0", "\"follow\": \"x\"");
     assert!(GmmModel::from_json(&text).is_err());
+}
+
+/// Every plan stays within `Planner::work_bound`.
+#[test]
+fn every_plan_stays_within_the_stated_bound() {
+    let m = model(20, 3);
+    let mut most = 0;
+    for (attempts, backoff) in [(1, 0), (4, 0), (4, 2), (16, 8)] {
+        for budget in [1, 3, 8, MAX_NARROW_PHASE] {
+            let p = budgeted(&m, attempts, backoff, budget);
+            let b = p.work_bound();
+            assert_eq!(b.tries, attempts.min(20));
+            assert_eq!(b.placements, b.tries * (backoff + 1));
+            let mut ws = Workspace::new(&p);
+            for h in random_hand_poses(300, 0.12, 5) {
+                let c = p.plan(&h, &OBJECT, &mut ws).unwrap().check.unwrap();
+                assert!(c.attempt <= b.tries && c.checks <= b.placements, "{c:?} vs {b:?}");
+                assert!(c.narrow_phase <= b.narrow_phase, "{c:?} vs {b:?}");
+                // The scan's own calls: at most one pair beyond the budget.
+                let tips = 2 * p.geometry().unwrap().fingertip_names().len();
+                assert!(c.narrow_phase <= budget.saturating_sub(1) + MAX_CALLS_PER_PAIR + tips);
+                most = most.max(c.narrow_phase);
+            }
+        }
+    }
+    // The toy scene makes plans that run several narrow-phase calls, so the bounds above bite.
+    assert!(most > 8, "most narrow-phase calls {most}");
+}
+
+/// A budget that is not spent changes nothing; a spent one never claims a collision-free grasp.
+#[test]
+fn an_unspent_budget_changes_nothing_and_a_spent_one_never_claims_free() {
+    let m = model(20, 3);
+    let unlimited = budgeted(&m, 4, 1, MAX_NARROW_PHASE);
+    let (mut wu, mut spent) = (Workspace::new(&unlimited), 0);
+    for budget in [1, 2, 4, 8] {
+        let p = budgeted(&m, 4, 1, budget);
+        let (mut ws, mut ws2) = (Workspace::new(&p), Workspace::new(&p));
+        for h in random_hand_poses(300, 0.12, 9) {
+            let gu = unlimited.plan(&h, &OBJECT, &mut wu).unwrap();
+            let g = p.plan(&h, &OBJECT, &mut ws).unwrap();
+            let c = g.check.unwrap();
+            assert!(!gu.check.unwrap().budget_exhausted);
+            if !c.budget_exhausted {
+                assert_eq!(g, gu, "a budget that is not spent changes nothing");
+                assert_eq!(ws.joints(), wu.joints());
+                assert_eq!(ws.fingertip_distances(), wu.fingertip_distances());
+                continue;
+            }
+            spent += 1;
+            assert!(!c.collision_free, "a spent budget verifies nothing: {c:?}");
+            // The reported clearance is exact for a finished try, an upper bound otherwise.
+            let again = p.check_placement(&g.hand_pose, ws.joints(), &mut ws2).unwrap();
+            assert!(again <= c.clearance + 1e-9, "{again} vs {}", c.clearance);
+        }
+    }
+    assert!(spent > 50, "budgets spent {spent} times");
 }

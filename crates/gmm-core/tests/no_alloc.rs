@@ -119,7 +119,7 @@ fn a_million_plans_allocate_nothing() {
 
 #[test]
 fn checked_plans_with_fallbacks_allocate_nothing() {
-    use gmm_core::synthetic::toy_geometry;
+    use gmm_core::synthetic::{random_hand_poses, toy_geometry};
     use gmm_core::{GmmModel, PlannerConfig};
     let before = ALLOCATIONS.load(Ordering::Relaxed);
     let mut checks = 0usize;
@@ -135,15 +135,7 @@ fn checked_plans_with_fallbacks_allocate_nothing() {
         };
         let planner = Planner::with_config(model, config).unwrap();
         let mut ws = Workspace::new(&planner);
-        let mut rng = SplitMix64::new(4);
-        let poses: Vec<[f64; 7]> = (0..2000)
-            .map(|_| {
-                let q = [rng.normal(), rng.normal(), rng.normal(), rng.normal()];
-                let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-                let p = [0.15 * rng.normal(), 0.15 * rng.normal(), 0.15 * rng.normal()];
-                [p[0], p[1], p[2], q[0] / n, q[1] / n, q[2] / n, q[3] / n]
-            })
-            .collect();
+        let poses = random_hand_poses(2000, 0.15, 4);
         let object = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
         COUNTING.with(|c| c.set(true));
         for _ in 0..25 {

@@ -30,6 +30,8 @@ pub struct PyGraspBatch {
     checks: Vec<i64>,
     component: Vec<i64>,
     backoff: Vec<f64>,
+    narrow_phase: Vec<i64>,
+    budget_exhausted: Vec<bool>,
     fingertips: Vec<f64>,
 }
 
@@ -54,6 +56,17 @@ impl PyGraspBatch {
     #[getter]
     fn attempts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
         PyArray1::from_slice(py, &self.attempts)
+    }
+    /// Narrow-phase calls (GJK and EPA runs) of each check, shape (N,), int64 (0 when unchecked).
+    #[getter]
+    fn narrow_phase<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        PyArray1::from_slice(py, &self.narrow_phase)
+    }
+    /// Whether each check stopped on its narrow-phase budget, shape (N,), bool (those grasps are
+    /// not collision-free).
+    #[getter]
+    fn budget_exhausted<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        PyArray1::from_slice(py, &self.budget_exhausted)
     }
     /// Placements checked per query, shape (N,), int64.
     #[getter]
@@ -129,8 +142,8 @@ impl PyGraspBatch {
     ) -> PyResult<Self> {
         let (n, dout, checked, n_tips) = shape;
         let (hand_pose, joints, joints_cov, mahalanobis, membership, clearance, backoff, fingertips) = floats;
-        let (projected, collision_free) = bools;
-        let (nearest_component, attempts, checks, component) = ints;
+        let (projected, collision_free, budget_exhausted) = bools;
+        let (nearest_component, attempts, checks, component, narrow_phase) = ints;
         let out = Self {
             n,
             dout,
@@ -149,6 +162,8 @@ impl PyGraspBatch {
             checks: flat(&checks),
             component: flat(&component),
             backoff: flat(&backoff),
+            narrow_phase: flat(&narrow_phase),
+            budget_exhausted: flat(&budget_exhausted),
             fingertips: flat(&fingertips),
         };
         let lengths = [
@@ -169,6 +184,8 @@ impl PyGraspBatch {
             ("checks", out.checks.len(), Some(n)),
             ("component", out.component.len(), Some(n)),
             ("backoff", out.backoff.len(), Some(n)),
+            ("narrow_phase", out.narrow_phase.len(), Some(n)),
+            ("budget_exhausted", out.budget_exhausted.len(), Some(n)),
             ("fingertip_distances", out.fingertips.len(), n.checked_mul(n_tips)),
         ];
         for (name, found, expected) in lengths {
@@ -212,12 +229,17 @@ impl PyGraspBatch {
                     f(&self.backoff),
                     f(&self.fingertips),
                 ),
-                (b(&self.projected), b(&self.collision_free)),
+                (
+                    b(&self.projected),
+                    b(&self.collision_free),
+                    b(&self.budget_exhausted),
+                ),
                 (
                     i(&self.nearest_component),
                     i(&self.attempts),
                     i(&self.checks),
                     i(&self.component),
+                    i(&self.narrow_phase),
                 ),
             ),
         ))
@@ -248,10 +270,11 @@ impl PyGraspBatch {
 /// A batch's float fields as pickled, each flat: hand_pose, joints, joints_cov, mahalanobis,
 /// membership, clearance, backoff, fingertip_distances.
 type BatchFloats<A> = (A, A, A, A, A, A, A, A);
-/// A batch's bool fields as pickled: projected, collision_free.
-type BatchBools<A> = (A, A);
-/// A batch's integer fields as pickled: nearest_component, attempts, checks, component.
-type BatchInts<A> = (A, A, A, A);
+/// A batch's bool fields as pickled: projected, collision_free, budget_exhausted.
+type BatchBools<A> = (A, A, A);
+/// A batch's integer fields as pickled: nearest_component, attempts, checks, component,
+/// narrow_phase.
+type BatchInts<A> = (A, A, A, A, A);
 /// How `GraspBatch._from_fields` reads an array: any contiguity, the exact dtype.
 type In<'py, T> = PyReadonlyArray1<'py, T>;
 /// How `GraspBatch.__reduce__` writes one.
@@ -292,6 +315,11 @@ impl PyGraspBatch {
             checks: int(&|g| g.check.map_or(0, |c| c.checks)),
             component: int(&|g| g.check.map_or(g.plan.nearest_component, |c| c.component)),
             backoff: column(&|g| g.check.map_or(0.0, |c| c.backoff)),
+            narrow_phase: int(&|g| g.check.map_or(0, |c| c.narrow_phase)),
+            budget_exhausted: grasps
+                .iter()
+                .map(|g| g.check.is_some_and(|c| c.budget_exhausted))
+                .collect(),
             fingertips: batch.fingertip_distances().to_vec(),
         }
     }

@@ -5,7 +5,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use gmm_core::batch::{self, GraspBatch};
 use gmm_core::{
     pose_from_slice, BatchError, CheckOutcome, Planner, PlannerConfig, Workspace, MAX_ATTEMPTS,
-    MAX_BACKOFF_STEPS,
+    MAX_BACKOFF_STEPS, MAX_NARROW_PHASE,
 };
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
@@ -16,6 +16,10 @@ use crate::errors::{
     bad_argument, bad_config, bad_state, batch_error, model_error, planner_error, query_error,
 };
 use crate::model::PyGmmModel;
+
+/// A grasp's check outcome as pickled: collision_free, clearance, attempt, checks, component,
+/// backoff, narrow_phase, budget_exhausted.
+type CheckFields = (bool, f64, usize, usize, usize, f64, usize, bool);
 
 /// A planned grasp in the world frame. It pickles and copies through its fields.
 #[pyclass(name = "Grasp", module = "graspgmm", frozen)]
@@ -74,6 +78,17 @@ impl PyGrasp {
     fn backoff(&self) -> f64 {
         self.check.map_or(0.0, |c| c.backoff)
     }
+    /// Narrow-phase calls (GJK and EPA runs) the check made (0 when unchecked).
+    #[getter]
+    fn narrow_phase(&self) -> usize {
+        self.check.map_or(0, |c| c.narrow_phase)
+    }
+    /// The check stopped when its narrow-phase budget (`max_narrow_phase`) was spent: the
+    /// grasp is the least-penetrating fully checked try and is not collision-free.
+    #[getter]
+    fn budget_exhausted(&self) -> bool {
+        self.check.is_some_and(|c| c.budget_exhausted)
+    }
     /// Signed distance (m) of each fingertip to the object, shape (n_fingertips,); empty when
     /// unchecked.
     #[getter]
@@ -99,7 +114,8 @@ impl PyGrasp {
             .into_any())
     }
     /// The pickle constructor: the fields in the order of [`__reduce__`](Self::__reduce__);
-    /// `check` is (collision_free, clearance, attempt, checks, component, backoff) or None.
+    /// `check` is (collision_free, clearance, attempt, checks, component, backoff, narrow_phase,
+    /// budget_exhausted) or None.
     /// Raises GraspGmmError when `joints_cov` is not n × n.
     #[staticmethod]
     #[allow(clippy::too_many_arguments)]
@@ -111,7 +127,7 @@ impl PyGrasp {
         nearest_component: usize,
         mahalanobis: f64,
         membership: f64,
-        check: Option<(bool, f64, usize, usize, usize, f64)>,
+        check: Option<CheckFields>,
         fingertips: Vec<f64>,
     ) -> PyResult<Self> {
         if joints_cov.len() != joints.len() * joints.len() {
@@ -121,16 +137,16 @@ impl PyGrasp {
                 joints_cov.len()
             )));
         }
-        let check = check.map(
-            |(collision_free, clearance, attempt, checks, component, backoff)| CheckOutcome {
-                collision_free,
-                clearance,
-                attempt,
-                checks,
-                component,
-                backoff,
-            },
-        );
+        let check = check.map(|c| CheckOutcome {
+            collision_free: c.0,
+            clearance: c.1,
+            attempt: c.2,
+            checks: c.3,
+            component: c.4,
+            backoff: c.5,
+            narrow_phase: c.6,
+            budget_exhausted: c.7,
+        });
         Ok(Self {
             hand_pose,
             joints,
@@ -159,7 +175,7 @@ impl PyGrasp {
             usize,
             f64,
             f64,
-            Option<(bool, f64, usize, usize, usize, f64)>,
+            Option<CheckFields>,
             Vec<f64>,
         ),
     )> {
@@ -171,6 +187,8 @@ impl PyGrasp {
                 c.checks,
                 c.component,
                 c.backoff,
+                c.narrow_phase,
+                c.budget_exhausted,
             )
         });
         Ok((
@@ -293,6 +311,7 @@ fn planner_config(
     clearance_horizon: FloatArg,
     backoff_steps: IntArg,
     backoff_margin: FloatArg,
+    max_narrow_phase: IntArg,
 ) -> PyResult<PlannerConfig> {
     let base = PlannerConfig::for_model(model);
     Ok(PlannerConfig {
@@ -306,6 +325,7 @@ fn planner_config(
         clearance_horizon: clearance_horizon.value("clearance_horizon", bad_config)?,
         backoff_steps: backoff_steps.in_range("backoff_steps", 0, MAX_BACKOFF_STEPS, bad_config)?,
         backoff_margin: backoff_margin.value("backoff_margin", bad_config)?,
+        max_narrow_phase: max_narrow_phase.in_range("max_narrow_phase", 1, MAX_NARROW_PHASE, bad_config)?,
     })
 }
 
@@ -343,13 +363,14 @@ impl PyPlanner {
     /// `clearance_horizon` (m).
     ///
     /// Raises ConfigError for a setting of the wrong type or out of range (max_attempts is an
-    /// integer from 1 to 16, backoff_steps from 0 to 8, sigma positive and finite, the lengths
+    /// integer from 1 to 16, backoff_steps from 0 to 8, max_narrow_phase from 1 to 1048576, sigma
+    /// positive and finite, the lengths
     /// finite and non-negative), ModelError when the model cannot be planned with.
     #[new]
     #[pyo3(
-        signature = (model, sigma=None, *, check_geometry=true, max_attempts=IntArg::Value(4), max_penetration=FloatArg::Value(5e-4), clearance_horizon=FloatArg::Value(5e-3), backoff_steps=IntArg::Value(0), backoff_margin=FloatArg::Value(2e-3)),
+        signature = (model, sigma=None, *, check_geometry=true, max_attempts=IntArg::Value(4), max_penetration=FloatArg::Value(5e-4), clearance_horizon=FloatArg::Value(5e-3), backoff_steps=IntArg::Value(0), backoff_margin=FloatArg::Value(2e-3), max_narrow_phase=IntArg::Value(96)),
         // pyo3 cannot render the IntArg/FloatArg defaults itself.
-        text_signature = "(model, sigma=None, *, check_geometry=True, max_attempts=4, max_penetration=0.0005, clearance_horizon=0.005, backoff_steps=0, backoff_margin=0.002)"
+        text_signature = "(model, sigma=None, *, check_geometry=True, max_attempts=4, max_penetration=0.0005, clearance_horizon=0.005, backoff_steps=0, backoff_margin=0.002, max_narrow_phase=96)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -362,6 +383,7 @@ impl PyPlanner {
         clearance_horizon: FloatArg,
         backoff_steps: IntArg,
         backoff_margin: FloatArg,
+        max_narrow_phase: IntArg,
     ) -> PyResult<Self> {
         let config = planner_config(
             &model.inner,
@@ -372,6 +394,7 @@ impl PyPlanner {
             clearance_horizon,
             backoff_steps,
             backoff_margin,
+            max_narrow_phase,
         )?;
         Self::build(py, model.inner.clone(), config)
     }
@@ -380,8 +403,8 @@ impl PyPlanner {
     /// constructor; OSError when the file cannot be read).
     #[staticmethod]
     #[pyo3(
-        signature = (path, sigma=None, *, check_geometry=true, max_attempts=IntArg::Value(4), max_penetration=FloatArg::Value(5e-4), clearance_horizon=FloatArg::Value(5e-3), backoff_steps=IntArg::Value(0), backoff_margin=FloatArg::Value(2e-3)),
-        text_signature = "(path, sigma=None, *, check_geometry=True, max_attempts=4, max_penetration=0.0005, clearance_horizon=0.005, backoff_steps=0, backoff_margin=0.002)"
+        signature = (path, sigma=None, *, check_geometry=true, max_attempts=IntArg::Value(4), max_penetration=FloatArg::Value(5e-4), clearance_horizon=FloatArg::Value(5e-3), backoff_steps=IntArg::Value(0), backoff_margin=FloatArg::Value(2e-3), max_narrow_phase=IntArg::Value(96)),
+        text_signature = "(path, sigma=None, *, check_geometry=True, max_attempts=4, max_penetration=0.0005, clearance_horizon=0.005, backoff_steps=0, backoff_margin=0.002, max_narrow_phase=96)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn load(
@@ -394,6 +417,7 @@ impl PyPlanner {
         clearance_horizon: FloatArg,
         backoff_steps: IntArg,
         backoff_margin: FloatArg,
+        max_narrow_phase: IntArg,
     ) -> PyResult<Self> {
         let model = gmm_core::GmmModel::load(path).map_err(model_error)?;
         let config = planner_config(
@@ -405,6 +429,7 @@ impl PyPlanner {
             clearance_horizon,
             backoff_steps,
             backoff_margin,
+            max_narrow_phase,
         )?;
         Self::build(py, model, config)
     }
@@ -595,6 +620,12 @@ impl PyPlanner {
         self.planner.config().backoff_margin
     }
 
+    /// Narrow-phase budget (GJK and EPA runs) of one checked plan.
+    #[getter]
+    fn max_narrow_phase(&self) -> usize {
+        self.planner.config().max_narrow_phase
+    }
+
     /// The pickle constructor: a planner for the model `text` (JSON) with every setting given
     /// positionally, in the order of [`__reduce__`](Self::__reduce__).
     #[staticmethod]
@@ -609,6 +640,7 @@ impl PyPlanner {
         clearance_horizon: FloatArg,
         backoff_steps: IntArg,
         backoff_margin: FloatArg,
+        max_narrow_phase: IntArg,
     ) -> PyResult<Self> {
         let model = gmm_core::GmmModel::from_json(text).map_err(model_error)?;
         let config = planner_config(
@@ -620,6 +652,7 @@ impl PyPlanner {
             clearance_horizon,
             backoff_steps,
             backoff_margin,
+            max_narrow_phase,
         )?;
         Self::build(py, model, config)
     }
@@ -632,7 +665,7 @@ impl PyPlanner {
         py: Python<'py>,
     ) -> PyResult<(
         Bound<'py, PyAny>,
-        (String, f64, bool, usize, f64, f64, usize, f64),
+        (String, f64, bool, usize, f64, f64, usize, f64, usize),
     )> {
         let c = self.planner.config();
         let text = self.model.get().inner.to_json();
@@ -647,6 +680,7 @@ impl PyPlanner {
                 c.clearance_horizon,
                 c.backoff_steps,
                 c.backoff_margin,
+                c.max_narrow_phase,
             ),
         ))
     }

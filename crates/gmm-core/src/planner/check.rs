@@ -5,8 +5,9 @@
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use parry3d_f64::math::{Pose, Rotation, Vector};
 
+use super::kernel::LANES;
 use super::{Planner, QueryPlan, Workspace};
-use crate::collision::{CheckWorkspace, HandObjectGeometry};
+use crate::collision::{CheckWorkspace, FlushSubnormals, HandObjectGeometry, MAX_CALLS_PER_PAIR};
 use crate::encoding::{pose_from_slice, OrientationEncoding, MAX_POSITION};
 use crate::error::QueryError;
 
@@ -31,7 +32,43 @@ pub struct CheckOutcome {
     pub component: usize,
     /// Distance (m) the palm was backed off along its approach axis.
     pub backoff: f64,
+    /// Narrow-phase calls (GJK and EPA runs) the plan made, fingertip distances included.
+    pub narrow_phase: usize,
+    /// The plan stopped because [`PlannerConfig::max_narrow_phase`](super::PlannerConfig) was
+    /// spent: the returned placement is the least-penetrating fully checked try (or, when none
+    /// finished, the first, with the smallest distance found so far) and is not collision-free.
+    pub budget_exhausted: bool,
 }
+
+/// The most work one plan can do, fixed by the model and the configuration
+/// ([`Planner::work_bound`]). The query path has no other loop whose trip count depends on the
+/// data, so these counts bound its time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WorkBound {
+    /// Passes over the `K` components (Mahalanobis distances): the membership, the projection,
+    /// and one per fallback try.
+    pub component_passes: usize,
+    /// Exponentials: one per component (padded to a block of 8) and pass, and one more per
+    /// component and regression whose weights all underflow (the log-sum-exp rescue).
+    pub exponentials: usize,
+    /// Regressions (GMR over the `K` components): one per try.
+    pub regressions: usize,
+    /// Tries: `max_attempts`, at most `K`; 1 without the check.
+    pub tries: usize,
+    /// Placements checked: tries times `backoff_steps + 1`.
+    pub placements: usize,
+    /// Box tests of the broad phase in all: per placement, each link hull against the object's
+    /// box and then against each object hull's.
+    pub box_tests: usize,
+    /// Narrow-phase calls (GJK and EPA runs): `max_narrow_phase − 1` plus one pair's most
+    /// ([`MAX_CALLS_PER_PAIR`]), plus two per fingertip and object hull for the fingertip distances.
+    pub narrow_phase: usize,
+    /// Iteration cap of each narrow-phase call (parry's GJK and EPA).
+    pub iterations_per_call: usize,
+}
+
+/// Iteration cap of parry 0.31's GJK (`gjk::closest_points`) and EPA (`EPA::closest_points`).
+pub const NARROW_PHASE_ITERATIONS: usize = 100;
 
 /// nalgebra isometry to parry pose.
 #[inline]
@@ -98,6 +135,7 @@ impl Planner {
         ws: &mut Workspace,
     ) -> Result<(Isometry3<f64>, CheckOutcome), QueryError> {
         let cfg = &self.config;
+        let _flush = FlushSubnormals::new();
         let mut best = CheckOutcome {
             collision_free: false,
             clearance: f64::NEG_INFINITY,
@@ -105,10 +143,22 @@ impl Planner {
             checks: 0,
             component: plan.nearest_component,
             backoff: 0.0,
+            narrow_phase: 0,
+            budget_exhausted: false,
         };
         let mut best_pose = Pose::IDENTITY;
         let mut checks = 0;
-        for attempt in 0..self.n_order.max(1) {
+        match ws.check.as_mut() {
+            Some(cws) => cws.set_budget(cfg.max_narrow_phase),
+            None => {
+                return Err(QueryError::WorkspaceMismatch {
+                    ws_k: ws.k,
+                    ws_q: ws.dq,
+                    ws_o: ws.dout,
+                })
+            }
+        }
+        'tries: for attempt in 0..self.n_order.max(1) {
             let (start, component) = if attempt == 0 {
                 (first, plan.nearest_component)
             } else {
@@ -129,7 +179,8 @@ impl Planner {
                 checks += 1;
                 let clearance =
                     geometry.clearance(&pose, &ws.joints, cfg.clearance_horizon, cfg.max_penetration, cws);
-                if clearance >= -cfg.max_penetration {
+                let unfinished = cws.budget_exhausted();
+                if clearance >= -cfg.max_penetration && !unfinished {
                     geometry.fingertip_distances_at_links(cws);
                     let outcome = CheckOutcome {
                         collision_free: true,
@@ -138,10 +189,15 @@ impl Planner {
                         checks,
                         component,
                         backoff,
+                        narrow_phase: cws.narrow_phase_calls(),
+                        budget_exhausted: false,
                     };
                     return Ok((from_parry(&pose), outcome));
                 }
-                if clearance > best.clearance {
+                // An unfinished scan's clearance is only an upper bound: it replaces nothing
+                // fully checked, and stands only when no try finished.
+                let first = best.clearance == f64::NEG_INFINITY;
+                if (clearance > best.clearance && !unfinished) || (unfinished && first) {
                     best = CheckOutcome {
                         collision_free: false,
                         clearance,
@@ -149,11 +205,17 @@ impl Planner {
                         checks,
                         component,
                         backoff,
+                        narrow_phase: 0,
+                        budget_exhausted: false,
                     };
                     best_pose = pose;
                     ws.best_joints.copy_from_slice(&ws.joints);
                     ws.best_cov.copy_from_slice(&ws.joints_cov);
                     ws.best_q_star.copy_from_slice(&ws.q_star);
+                }
+                if unfinished {
+                    best.budget_exhausted = true;
+                    break 'tries;
                 }
                 if step < cfg.backoff_steps {
                     let back = -clearance + cfg.backoff_margin;
@@ -169,9 +231,43 @@ impl Planner {
         if let Some(cws) = ws.check.as_mut() {
             geometry.link_poses(&best_pose, &ws.joints, cws);
             geometry.fingertip_distances_at_links(cws);
+            best.narrow_phase = cws.narrow_phase_calls();
         }
         best.checks = checks;
         Ok((from_parry(&best_pose), best))
+    }
+
+    /// The most work one plan can do with this model and configuration (see [`WorkBound`]).
+    pub fn work_bound(&self) -> WorkBound {
+        let kp = self.k.div_ceil(LANES) * LANES;
+        let Some(g) = self.geometry.as_ref() else {
+            return WorkBound {
+                component_passes: 2,
+                exponentials: 3 * kp,
+                regressions: 1,
+                tries: 1,
+                placements: 0,
+                box_tests: 0,
+                narrow_phase: 0,
+                iterations_per_call: NARROW_PHASE_ITERATIONS,
+            };
+        };
+        let tries = self.n_order.max(1);
+        let placements = tries * (self.config.backoff_steps + 1);
+        let (links, objects) = (g.n_link_hulls(), g.n_object_hulls());
+        let passes = 2 + (tries - 1);
+        WorkBound {
+            component_passes: passes,
+            exponentials: (passes + tries) * kp,
+            regressions: tries,
+            tries,
+            placements,
+            box_tests: placements * links * (1 + objects),
+            narrow_phase: self.config.max_narrow_phase - 1
+                + MAX_CALLS_PER_PAIR
+                + 2 * g.fingertip_names().len() * objects,
+            iterations_per_call: NARROW_PHASE_ITERATIONS,
+        }
     }
 
     /// The compiled geometry, when this planner checks grasps.
@@ -214,6 +310,9 @@ impl Planner {
             });
         }
         let cws = ws.check.as_mut().ok_or(QueryError::NoGeometry)?;
+        // One placement, checked in full: no budget.
+        cws.set_budget(usize::MAX);
+        let _flush = FlushSubnormals::new();
         let clearance = geometry.clearance(
             &to_parry(&palm),
             outputs,

@@ -7,6 +7,10 @@ use crate::model::GmmModel;
 pub const MAX_ATTEMPTS: usize = 16;
 /// Most back-off repairs per try ([`PlannerConfig::backoff_steps`]).
 pub const MAX_BACKOFF_STEPS: usize = 8;
+/// Largest [`PlannerConfig::max_narrow_phase`].
+pub const MAX_NARROW_PHASE: usize = 1 << 20;
+/// Default [`PlannerConfig::max_narrow_phase`].
+pub const DEFAULT_NARROW_PHASE: usize = 96;
 /// Largest value (m) of the distance settings [`PlannerConfig::max_penetration`],
 /// [`PlannerConfig::clearance_horizon`] and [`PlannerConfig::backoff_margin`].
 pub const MAX_DISTANCE_SETTING: f64 = 1e6;
@@ -42,6 +46,12 @@ pub struct PlannerConfig {
     pub backoff_steps: usize,
     /// Extra distance (m) of each back-off step. Default 2 mm.
     pub backoff_margin: f64,
+    /// Narrow-phase budget of one checked plan, `1..=MAX_NARROW_PHASE`: GJK and EPA runs (each
+    /// at most 100 iterations) over all its tries. Once spent, no further link-object pair is
+    /// tested and the plan returns the least-penetrating fully checked try so far, flagged
+    /// [`CheckOutcome::budget_exhausted`](super::CheckOutcome::budget_exhausted) and not
+    /// collision-free. Default [`DEFAULT_NARROW_PHASE`].
+    pub max_narrow_phase: usize,
 }
 
 impl Default for PlannerConfig {
@@ -54,6 +64,7 @@ impl Default for PlannerConfig {
             clearance_horizon: 5e-3,
             backoff_steps: 0,
             backoff_margin: 2e-3,
+            max_narrow_phase: DEFAULT_NARROW_PHASE,
         }
     }
 }
@@ -73,7 +84,8 @@ impl PlannerConfig {
     ///
     /// Errors: [`ConfigError::OutOfRange`] naming the first setting out of range, with the whole
     /// valid range: `sigma` positive and finite, `max_attempts` an integer from 1 to
-    /// [`MAX_ATTEMPTS`], `backoff_steps` from 0 to [`MAX_BACKOFF_STEPS`], the distances from 0 to
+    /// [`MAX_ATTEMPTS`], `backoff_steps` from 0 to [`MAX_BACKOFF_STEPS`], `max_narrow_phase`
+    /// from 1 to [`MAX_NARROW_PHASE`], the distances from 0 to
     /// [`MAX_DISTANCE_SETTING`] metres.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |field: &'static str, range: String, found: String| {
@@ -98,6 +110,13 @@ impl PlannerConfig {
                 "backoff_steps",
                 format!("an integer from 0 to {MAX_BACKOFF_STEPS}"),
                 self.backoff_steps.to_string(),
+            );
+        }
+        if !(1..=MAX_NARROW_PHASE).contains(&self.max_narrow_phase) {
+            return bad(
+                "max_narrow_phase",
+                format!("an integer from 1 to {MAX_NARROW_PHASE}"),
+                self.max_narrow_phase.to_string(),
             );
         }
         for (name, v) in [

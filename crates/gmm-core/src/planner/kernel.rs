@@ -69,15 +69,45 @@ impl Planner {
         self.plan_kernel::<true>(query, ws)
     }
 
-    /// Squared Mahalanobis distances with the best kernel available.
+    /// Squared Mahalanobis distances (and whitened residuals) with the best kernel available.
     #[inline(always)]
-    fn mahalanobis_sq_fast<const FMA: bool>(&self, q: &[f64], d2: &mut [Block]) {
+    fn mahalanobis_sq_fast<const FMA: bool>(&self, q: &[f64], d2: &mut [Block], resid: &mut [Block]) {
         #[cfg(target_arch = "x86_64")]
         if FMA {
             // SAFETY: FMA kernels are only instantiated from `plan_avx2_fma`, after detection.
-            return unsafe { avx2::mahalanobis_sq(&self.whitening, &self.neg_white_mean, q, d2) };
+            return unsafe { avx2::mahalanobis_sq(&self.whitening, &self.neg_white_mean, q, d2, resid) };
         }
-        self.mahalanobis_sq::<FMA>(q, d2)
+        self.mahalanobis_sq::<FMA>(q, d2, resid)
+    }
+
+    /// Squared Mahalanobis distances of `μ_b + a (q − μ_b)` (normalized space) to every
+    /// component, from the whitened residuals `resid` of `q`:
+    /// `W_k (μ_b + a (q − μ_b) − μ_k) = a W_k (q − μ_k) + (1 − a) W_k (μ_b − μ_k)`, the last
+    /// factor precomputed per pair, so `dq` multiply-adds per component replace a triangular
+    /// product.
+    #[inline(always)]
+    fn segment_sq_fast<const FMA: bool>(&self, a: f64, b: usize, resid: &[Block], d2: &mut [Block]) {
+        let row = self.kp / LANES * self.dq;
+        let pair = &self.pair_white[b * row..(b + 1) * row];
+        #[cfg(target_arch = "x86_64")]
+        if FMA {
+            // SAFETY: FMA kernels are only instantiated from `plan_avx2_fma`, after detection.
+            return unsafe { avx2::segment_sq(a, resid, pair, self.dq, d2) };
+        }
+        let dq = self.dq;
+        for (out, (r, u)) in d2
+            .iter_mut()
+            .zip(resid.chunks_exact(dq).zip(pair.chunks_exact(dq)))
+        {
+            let mut sum = [0.0f64; LANES];
+            for (ri, ui) in r.iter().zip(u) {
+                for l in 0..LANES {
+                    let x = fastmath::fmadd::<FMA>(a, ri[l], (1.0 - a) * ui[l]);
+                    sum[l] = fastmath::fmadd::<FMA>(x, x, sum[l]);
+                }
+            }
+            *out = sum;
+        }
     }
 
     /// GMR mean and covariance with the best kernel available.
@@ -129,6 +159,7 @@ impl Planner {
     fn plan_kernel<const FMA: bool>(&self, query: &[f64], ws: &mut Workspace) -> QueryPlan {
         let Workspace {
             d2,
+            resid,
             acc,
             beta,
             beta2,
@@ -146,7 +177,7 @@ impl Planner {
         self.normalize_query(query, q);
 
         // Membership (eq. 6–7) and the nearest component.
-        self.mahalanobis_sq_fast::<FMA>(q, d2);
+        self.mahalanobis_sq_fast::<FMA>(q, d2, resid);
         let (mut nearest, mut best) = (0, f64::INFINITY);
         for (c, &v) in d2.as_flattened()[..self.k].iter().enumerate() {
             if v < best {
@@ -170,7 +201,7 @@ impl Planner {
             for (qi, &m) in q.iter_mut().zip(mu) {
                 *qi = m + ratio * (*qi - m);
             }
-            self.mahalanobis_sq_fast::<FMA>(q, d2);
+            self.segment_sq_fast::<FMA>(ratio, nearest, resid, d2);
             exp_neg_half::<FMA>(beta, d2);
             for ((s, &x), (&m, &sc)) in q_star
                 .iter_mut()
@@ -257,6 +288,7 @@ impl Planner {
     fn plan_component_kernel<const FMA: bool>(&self, c: usize, d2c: f64, ws: &mut Workspace) {
         let Workspace {
             d2,
+            resid,
             acc,
             beta,
             beta2,
@@ -280,7 +312,8 @@ impl Planner {
         for ((qi, &x), &m) in q.iter_mut().zip(q0.iter()).zip(mu) {
             *qi = m + ratio * (x - m);
         }
-        self.mahalanobis_sq_fast::<FMA>(q, d2);
+        // `resid` still holds the residuals of `q0`, from try 1's membership pass.
+        self.segment_sq_fast::<FMA>(ratio, c, resid, d2);
         exp_neg_half::<FMA>(beta, d2);
         for ((s, &x), (&m, &sc)) in q_star
             .iter_mut()
@@ -336,15 +369,16 @@ impl Planner {
     }
 
     /// Squared Mahalanobis distance of the normalized query `q` to every component,
-    /// `d_k² = |W_k q − W_k μ_k|²`, one block of components at a time.
+    /// `d_k² = |W_k q − W_k μ_k|²`, one block of components at a time; the residuals
+    /// `W_k q − W_k μ_k` go to `resid`.
     #[inline(always)]
-    pub(super) fn mahalanobis_sq<const FMA: bool>(&self, q: &[f64], d2: &mut [Block]) {
+    pub(super) fn mahalanobis_sq<const FMA: bool>(&self, q: &[f64], d2: &mut [Block], resid: &mut [Block]) {
         let dq = self.dq;
         let blocks = self
             .whitening
             .chunks_exact(tri(dq))
             .zip(self.neg_white_mean.chunks_exact(dq));
-        for (out, (w, m)) in d2.iter_mut().zip(blocks) {
+        for ((out, res), (w, m)) in d2.iter_mut().zip(resid.chunks_exact_mut(dq)).zip(blocks) {
             let mut sum = [0.0f64; LANES];
             let mut rows = w.iter();
             for (i, shift) in m.iter().enumerate() {
@@ -354,6 +388,7 @@ impl Planner {
                         acc[l] = fastmath::fmadd::<FMA>(row[l], qj, acc[l]);
                     }
                 }
+                res[i] = acc;
                 for l in 0..LANES {
                     sum[l] = fastmath::fmadd::<FMA>(acc[l], acc[l], sum[l]);
                 }
@@ -565,6 +600,44 @@ mod tests {
                     assert!((x - y).abs() <= 1e-11 * x.abs().max(1.0), "{x} vs {y}");
                 }
             }
+        }
+    }
+
+    /// The segment pass (eq. 8's point from the membership pass's residuals and the pair table)
+    /// equals a full pass at the projected point, for the projection and for fallback tries.
+    #[test]
+    fn segment_pass_equals_a_full_pass_at_the_projected_point() {
+        for enc in OrientationEncoding::ALL {
+            let k = 21;
+            let p = Planner::new(random_pose_model(k, enc, 3, 4)).unwrap();
+            let mut ws = Workspace::new(&p);
+            let mut rng = SplitMix64::new(2);
+            let mut projected = 0;
+            let close = |seg: &[Block], full: &[Block]| {
+                for (a, b) in seg.as_flattened()[..k].iter().zip(&full.as_flattened()[..k]) {
+                    assert!((a - b).abs() <= 1e-12 * b.max(1.0), "{a} vs {b}");
+                }
+            };
+            for i in 0..300 {
+                let q: Vec<f64> = (0..p.n_query()).map(|_| 3.0 * rng.normal()).collect();
+                let plan = p.plan_query(&q, &mut ws).unwrap();
+                let (mut full, mut r) = (ws.d2.clone(), ws.resid.clone());
+                if plan.projected {
+                    projected += 1;
+                    p.mahalanobis_sq::<false>(&ws.q.clone(), &mut full, &mut r);
+                    close(&ws.d2, &full);
+                }
+                // A fallback try onto component c, from the query's own residuals.
+                let mut q0 = vec![0.0; p.n_query()];
+                p.normalize_query(&q, &mut q0);
+                p.mahalanobis_sq::<false>(&q0, &mut full, &mut ws.resid);
+                ws.q0.copy_from_slice(&q0);
+                let c = i % k;
+                p.plan_component(c, full.as_flattened()[c], &mut ws);
+                p.mahalanobis_sq::<false>(&ws.q.clone(), &mut full, &mut r);
+                close(&ws.d2, &full);
+            }
+            assert!(projected > 100, "{projected}");
         }
     }
 

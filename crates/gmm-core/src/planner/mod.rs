@@ -17,8 +17,11 @@ mod config;
 mod kernel;
 mod workspace;
 
-pub use check::CheckOutcome;
-pub use config::{PlannerConfig, MAX_ATTEMPTS, MAX_BACKOFF_STEPS, MAX_DISTANCE_SETTING, MAX_QUERY};
+pub use check::{CheckOutcome, WorkBound, NARROW_PHASE_ITERATIONS};
+pub use config::{
+    PlannerConfig, DEFAULT_NARROW_PHASE, MAX_ATTEMPTS, MAX_BACKOFF_STEPS, MAX_DISTANCE_SETTING,
+    MAX_NARROW_PHASE, MAX_QUERY,
+};
 pub use workspace::Workspace;
 
 use nalgebra::{Isometry3, Translation3, Vector3};
@@ -94,6 +97,9 @@ pub struct Planner {
     cond_cov: Vec<Block>,
     /// `μ_q,k`, row-major `K × dq` (one row is read, by the projection).
     mean_q: Vec<f64>,
+    /// `W_k (μ_b − μ_k)` for every pair: row `b` holds `Kp / 8` blocks of `dq` entries (padding
+    /// lanes at [`PAD_FAR`]). A query projected onto component `b` reads one row.
+    pair_white: Vec<Block>,
     /// Normalization of the query dimensions and output dimensions.
     q_shift: Vec<f64>,
     q_scale: Vec<f64>,
@@ -231,6 +237,27 @@ impl Planner {
         for c in k..kp {
             *blocked(&mut neg_white_mean, c, 0, dq) = PAD_FAR;
         }
+        // W_k (μ_b − μ_k), entry i = Σ_{j ≤ i} W_k[i][j] (μ_b − μ_k)[j].
+        let mut pair_white = vec![[0.0; LANES]; k * nb * dq];
+        for b in 0..k {
+            let row = &mut pair_white[b * nb * dq..(b + 1) * nb * dq];
+            for c in 0..kp {
+                if c >= k {
+                    *blocked(row, c, 0, dq) = PAD_FAR;
+                    continue;
+                }
+                let mut t = 0;
+                for i in 0..dq {
+                    let mut v = 0.0;
+                    for j in 0..=i {
+                        let w = whitening[(c / LANES) * tq + t][c % LANES];
+                        v += w * (mean_q[b * dq + j] - mean_q[c * dq + j]);
+                        t += 1;
+                    }
+                    *blocked(row, c, i, dq) = v;
+                }
+            }
+        }
         let max_lw = log_weight
             .as_flattened()
             .iter()
@@ -257,6 +284,7 @@ impl Planner {
             offset,
             cond_cov,
             mean_q,
+            pair_white,
             q_shift,
             q_scale,
             o_shift,
@@ -428,7 +456,7 @@ impl Planner {
             });
         }
         self.normalize_query(query, &mut ws.q);
-        self.mahalanobis_sq::<false>(&ws.q, &mut ws.d2);
+        self.mahalanobis_sq::<false>(&ws.q, &mut ws.d2, &mut ws.resid);
         for (o, &v) in out.iter_mut().zip(ws.d2.as_flattened()) {
             *o = v.sqrt();
         }

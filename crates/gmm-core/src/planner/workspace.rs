@@ -13,6 +13,8 @@ pub struct Workspace {
     pub(super) dout: usize,
     /// Squared Mahalanobis distances, `K` rounded up to a block.
     pub(super) d2: Vec<Block>,
+    /// Whitened residuals `W_k (q − μ_k)` of the membership pass, `dq` per block of `K`.
+    pub(super) resid: Vec<Block>,
     /// Per-component accumulator, `K`.
     pub(super) acc: Vec<Block>,
     /// Per-component exponentials, then GMR weights β, `K`.
@@ -52,6 +54,7 @@ impl Workspace {
             dq,
             dout,
             d2: vec![[0.0; LANES]; kp / LANES],
+            resid: vec![[0.0; LANES]; dq * kp / LANES],
             acc: vec![[0.0; LANES]; kp / LANES],
             beta: vec![[0.0; LANES]; kp / LANES],
             beta2: vec![[0.0; LANES]; kp / LANES],
