@@ -47,10 +47,13 @@ ARRAYS = (
 _EXTRA_PREFIX = "extra_"
 #: Built-in hand -> (output joints, number of joints): the columns of ``joints`` and
 #: ``joint_angles`` a dataset of that hand has. Constants rather than
-#: :func:`graspgmm.hands.get_hand`, which takes seconds for the iCub (a test checks they agree).
+#: :func:`graspgmm.hands.get_hand`, which reads and checks the hand file and its URDF (a test
+#: checks they agree).
 HAND_COLUMNS: dict[str, tuple[tuple[str, ...], int]] = {
     "barrett": (("bh_f1_spread",), 8),
     "icub": (ICUB_OUTPUT_JOINTS, 11),
+    "panda": (("panda_finger_joint1",), 2),
+    "pr2": (("left_gripper_joint",), 2),
 }
 #: Extras that measure the machine rather than the grasp (wall-clock and CPU seconds). They
 #: are kept in memory like any extra but saved beside the archive, in :func:`timings_path`,

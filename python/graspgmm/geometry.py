@@ -247,15 +247,6 @@ def _link_collisions(hand: Hand, tree: KinematicTree) -> dict[str, list[np.ndarr
 # ---------------------------------------------------------------- fingertips
 
 
-def _icub_pads(hand: Hand) -> dict[str, np.ndarray]:
-    """The iCub module's fingertip contact points by link (empty for other hands)."""
-    if hand.name != "icub":
-        return {}
-    from graspgmm.hands.icub import shared_icub
-
-    return {pad.link: np.asarray(pad.point, dtype=float) for pad in shared_icub().pads}
-
-
 def _fingertip_point(hulls: list[np.ndarray]) -> np.ndarray:
     """The generic fingertip of a link from its hull points (link frame); shape (3,).
 
@@ -437,19 +428,20 @@ def export_geometry(
     link_index = {name: i for i, name in enumerate(links)}
     collisions = _link_collisions(hand, tree)
 
-    # Fingertips before thinning, so that the iCub pad points stay hull vertices.
-    pads = _icub_pads(hand)
-    fingertips = []
+    # Fingertips before thinning, so that the hand file's tip points (the iCub's pads) stay
+    # hull vertices.
+    fingertips, kept = [], []
     for f in hand.fingers:
-        link = f.links[-1]
-        if link in pads:
-            point = pads[link]
+        link = f.tip_link
+        if f.tip_point is not None:
+            point = np.asarray(f.tip_point, dtype=float)
+            kept.append(point)
         elif collisions.get(link):
             point = _fingertip_point(collisions[link])
         else:
             raise GeometryError(f"finger {f.name!r}: link {link!r} has no collision shape")
         fingertips.append({"name": f.name, "link": link_index[link], "point": _floats(point)})
-    keep = np.array([pads[k] for k in pads]).reshape(-1, 3)
+    keep = np.array(kept).reshape(-1, 3)
     link_entries = []
     for name in links:
         hulls = []
@@ -468,7 +460,8 @@ def export_geometry(
 
     return {
         "hand": {
-            "name": hand.name,
+            # What datasets and models name the hand by: a built-in name or a hand file path.
+            "name": hand.ref,
             "root_in_palm": _pose(root_in_palm),
             "links": link_entries,
             "joints": _joint_entries(hand, tree, link_index, joints),

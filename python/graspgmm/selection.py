@@ -36,13 +36,24 @@ DEFAULT_SUCCESS_QUERIES = 300
 #: slowest to execute; thin parts (the ashtray, the airplane) want 100 or more components.
 DEFAULT_SUCCESS_K_RANGE = (10, 160)
 DEFAULT_SUCCESS_K_STEP = 10
-#: Queries of the lift pruning per hand: the iCub's lift test is 3-4 times slower.
-DEFAULT_LIFT_PRUNE_QUERIES = {"barrett": 600, "icub": 200}
+
+
+def _hand_defaults(hand):
+    """The ``[fit]`` defaults of ``hand`` (a built-in name or a hand file's path); a hand that
+    cannot be loaded has none, so that its dataset's fit fails where the hand is needed."""
+    from graspgmm.hands import HandDefaults, HandError, get_hand
+
+    try:
+        return get_hand(str(hand)).defaults
+    except HandError:
+        return HandDefaults()
 
 
 def lift_prune_queries_for(hand) -> int:
-    """The lift pruning's default queries for ``hand`` (0, off, for a hand without one)."""
-    return DEFAULT_LIFT_PRUNE_QUERIES.get(str(hand), 0)
+    """The lift pruning's default queries for ``hand``: its hand file's ``[fit]
+    lift_prune_queries`` (the Barrett 600, the iCub 200: its lift test is 3-4 times slower),
+    else 0, off."""
+    return int(_hand_defaults(hand).lift_prune_queries or 0)
 
 
 def validate_components(
@@ -461,29 +472,31 @@ LIFT_SEED = 1299709
 #: the bar is lower than the landing bar.
 DEFAULT_LIFT_MIN_HOLD = 0.5
 DEFAULT_LIFT_ROUNDS = 1
-#: The lift pruning's rounds per hand where they differ from :data:`DEFAULT_LIFT_ROUNDS`. On
-#: the iCub one round of 200 queries can keep a component that held too few of its grasps by
-#: chance; a second round of fresh queries drops it (docs/fitting.md). A second round runs
-#: only when the first dropped components.
-LIFT_ROUNDS_BY_HAND = {"icub": 2}
-#: The lift bar per hand where it differs from :data:`DEFAULT_LIFT_MIN_HOLD`. On the 1,500-start
-#: iCub cuboid (judged on the concave mesh, before the convex contact geometry) the bar of 0.5
-#: left 40 components whose planned grasps held 86.7% of the time on 150 evaluation queries;
-#: 0.75 dropped two more and held 90.0%, success 98.0 -> 98.7% (docs/results.md, "iCub cuboid
-#: at 1,500 starts").
-LIFT_MIN_HOLD_BY_HAND = {"icub": 0.75}
 
 
 def lift_min_hold_for(hand) -> float:
     """The least share of a component's planned grasps that must hold in the lift test, for
-    ``hand`` (a name; :data:`LIFT_MIN_HOLD_BY_HAND`, else :data:`DEFAULT_LIFT_MIN_HOLD`)."""
-    return float(LIFT_MIN_HOLD_BY_HAND.get(str(hand), DEFAULT_LIFT_MIN_HOLD))
+    ``hand``: its hand file's ``[fit] lift_min_hold``, else :data:`DEFAULT_LIFT_MIN_HOLD`.
+
+    The built-in iCub's is 0.75: on the 1,500-start iCub cuboid (judged on the concave mesh,
+    before the convex contact geometry) the bar of 0.5 left 40 components whose planned grasps
+    held 86.7% of the time on 150 evaluation queries; 0.75 dropped two more and held 90.0%,
+    success 98.0 -> 98.7% (docs/results.md, "iCub cuboid at 1,500 starts").
+    """
+    v = _hand_defaults(hand).lift_min_hold
+    return float(DEFAULT_LIFT_MIN_HOLD if v is None else v)
 
 
 def lift_rounds_for(hand) -> int:
-    """The lift pruning's most rounds for ``hand`` (a name; :data:`LIFT_ROUNDS_BY_HAND`, else
-    :data:`DEFAULT_LIFT_ROUNDS`)."""
-    return int(LIFT_ROUNDS_BY_HAND.get(str(hand), DEFAULT_LIFT_ROUNDS))
+    """The lift pruning's most rounds for ``hand``: its hand file's ``[fit] lift_rounds``,
+    else :data:`DEFAULT_LIFT_ROUNDS`.
+
+    The built-in iCub's is 2: one round of 200 queries can keep a component that held too few
+    of its grasps by chance; a second round of fresh queries drops it (docs/fitting.md). A
+    second round runs only when the first dropped components.
+    """
+    v = _hand_defaults(hand).lift_rounds
+    return int(DEFAULT_LIFT_ROUNDS if v is None else v)
 
 
 #: What ``prune_by_landing`` judges a landing by: the metadata key of its record and the rule.

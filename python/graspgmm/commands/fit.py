@@ -77,10 +77,10 @@ def _epilog() -> str:
 Runs are reproducible: the same data, options and --seed give the same model file."""
 
 
-def _per_hand(values: dict, default) -> str:
-    """``"0.75 for the iCub, 0.5 for the other hands"`` from a per-hand table."""
-    parts = [f"{v:g} for the {'iCub' if h == 'icub' else h}" for h, v in values.items()]
-    return ", ".join([*parts, f"{default:g} for the other hands"])
+def _hand_ref(text: str) -> str:
+    from graspgmm.hands import hand_ref
+
+    return hand_ref(text)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -89,13 +89,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         DEFAULT_LANDING_MIN_SUCCESS,
         DEFAULT_LANDING_QUERIES,
         DEFAULT_LIFT_MIN_HOLD,
-        DEFAULT_LIFT_PRUNE_QUERIES,
         DEFAULT_LIFT_ROUNDS,
         DEFAULT_SUCCESS_K_RANGE,
         DEFAULT_SUCCESS_K_STEP,
         DEFAULT_SUCCESS_QUERIES,
-        LIFT_MIN_HOLD_BY_HAND,
-        LIFT_ROUNDS_BY_HAND,
     )
 
     p.description = textwrap.fill(
@@ -148,7 +145,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="orientation encoding: rot6 (default, continuous), axis_angle (the paper's "
         "Barrett), euler (the paper's iCub)",
     )
-    p.add_argument("--hand", default=None, help="refuse a dataset of any other hand")
+    p.add_argument(
+        "--hand",
+        default=None,
+        type=_hand_ref,
+        metavar="NAME|FILE",
+        help="refuse a dataset of any other hand (a built-in name or a hand file)",
+    )
     p.add_argument(
         "--plots",
         type=Path,
@@ -207,7 +210,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="success rule: last, plan N more held-out queries, run the lift test on every "
         "planned grasp and drop the components whose grasps hold less often than "
-        f"--lift-min-hold (default: {_per_hand(DEFAULT_LIFT_PRUNE_QUERIES, 0)}; 0: off; a "
+        "--lift-min-hold (default: the hand file's [fit] lift_prune_queries, else 0; 0: off; a "
         "lift test costs about 20 executions)",
     )
     p.add_argument(
@@ -216,7 +219,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="F",
         help="success rule: the share of a component's planned grasps that must hold in the "
-        f"lift pruning (default: {_per_hand(LIFT_MIN_HOLD_BY_HAND, DEFAULT_LIFT_MIN_HOLD)})",
+        "lift pruning (default: the hand file's [fit] lift_min_hold, else "
+        f"{DEFAULT_LIFT_MIN_HOLD:g})",
     )
     p.add_argument(
         "--lift-rounds",
@@ -225,7 +229,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="success rule: the lift pruning's most rounds, each on --lift-prune-queries "
         "fresh queries and run only while the previous one dropped components (default: "
-        f"{_per_hand(LIFT_ROUNDS_BY_HAND, DEFAULT_LIFT_ROUNDS)})",
+        f"the hand file's [fit] lift_rounds, else {DEFAULT_LIFT_ROUNDS})",
     )
     p.add_argument(
         "--min-quality-quantile",

@@ -12,7 +12,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from graspgmm.argtypes import add_workers, nonneg_int, positive_float, positive_int, stall_checks
+from graspgmm.argtypes import (
+    add_workers,
+    nonneg_int,
+    positive_float,
+    positive_int,
+    stall_checks,
+)
 
 __all__ = ["HELP", "NEEDS", "add_arguments", "run"]
 
@@ -27,14 +33,21 @@ DESCRIPTION_TAIL = (
 )
 
 
+def _hand_ref(text: str) -> str:
+    from graspgmm.hands import hand_ref
+
+    return hand_ref(text)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The ``graspgmm generate`` options."""
-    from graspgmm.generation.tasks import HANDS
-
     p.add_argument(
         "--hand",
         required=True,
-        help="hand: " + ", ".join(f"{h} ({how})" for h, how in HANDS.items()),
+        type=_hand_ref,
+        metavar="NAME|FILE",
+        help="built-in hand (barrett, icub, panda, pr2) or a hand file (.toml or .json, "
+        "docs/hand-format.md)",
     )
     p.add_argument(
         "--object",
@@ -131,11 +144,14 @@ def run(args: argparse.Namespace) -> int:
     """The ``graspgmm generate`` handler: 0, 1 for an empty dataset, 3 without Ipopt."""
     from graspgmm.extras import require
     from graspgmm.generation.runner import check_outputs
+    from graspgmm.hands import get_hand
 
-    if args.hand == "icub":
+    hand = get_hand(args.hand)
+    optimization = hand.defaults.sampler == "optimization"
+    if hand.defaults.extra:
         # cyipopt is only looked up here: one that cannot load the system Ipopt gets the
         # installation instructions below.
-        require("icub")
+        require(hand.defaults.extra)
     check_outputs(args.out)
     import numpy as np
 
@@ -160,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
     except IpoptMissingError as exc:
         print(f"graspgmm generate: error: {exc}", file=sys.stderr)
         return 3
-    name = task.object.name if args.hand != "icub" else task.obj.name
+    name = task.obj.name if optimization else task.object.name
     ds = run_generation(
         task,
         args.candidates,
@@ -169,9 +185,9 @@ def run(args: argparse.Namespace) -> int:
         args.workers,
         chunk_size=args.chunk_size or chunk_size(args.hand),
         progress=not args.no_progress,
-        desc=f"{args.hand}/{name}",
+        desc=f"{hand.name}/{name}",
     )
-    if args.hand == "icub":
+    if optimization:
         t = ds.extras["solve_time"] if len(ds) else np.zeros(0)
         median = f", median IPOPT solve {np.median(t):.3f} s" if len(t) else ""
         print(

@@ -147,7 +147,7 @@ class LatticeTask:
     Parameters
     ----------
     hand : str
-        Built-in hand name (``"barrett"``).
+        A built-in hand's name or a hand file's path (:func:`graspgmm.hands.get_hand`).
     obj : str
         Built-in object name or mesh path.
     scale : float
@@ -224,8 +224,11 @@ class LatticeTask:
     def metadata(self) -> dict:
         """Run description stored in the dataset."""
         obj = self.object
+        # A hand file's hand: the dataset names its file (to rebuild it) and its name.
+        named = {} if self.hand.ref == self.hand.name else {"hand_name": self.hand.name}
         return {
-            "hand": self.hand.name,
+            "hand": self.hand.ref,
+            **named,
             "object": obj.name,
             "object_source": obj.source,
             "scale": self.scale,

@@ -1,5 +1,6 @@
 """The one place a generation task is built: from a :class:`GenerationSpec` to the task the runner
-executes (the Barrett lattice sampler or the iCub IPOPT multistart).
+executes: the lattice sampler, for any hand, or the iCub's IPOPT multistart, as the hand file's
+``[generator] sampler`` says.
 """
 
 from __future__ import annotations
@@ -8,10 +9,13 @@ from dataclasses import dataclass
 
 from graspgmm.generation.runner import DEFAULT_CHUNK
 
-__all__ = ["HANDS", "ICUB_CHUNK", "GenerationSpec", "build_task", "chunk_size"]
+__all__ = ["ICUB_CHUNK", "SAMPLERS", "GenerationSpec", "build_task", "chunk_size"]
 
-#: The hands a generator exists for, and how it samples.
-HANDS = {"barrett": "lattice", "icub": "optimization"}
+#: The generators a hand file can name (``[generator] sampler``), and what they do.
+SAMPLERS = {
+    "lattice": "a lattice of palm poses closed in simulation",
+    "optimization": "IPOPT on a superquadric, the built-in iCub hand only",
+}
 #: IPOPT starts per resumable part file: a start costs about a second, a lattice candidate
 #: milliseconds, so the iCub's parts are smaller.
 ICUB_CHUNK = 25
@@ -23,16 +27,17 @@ class GenerationSpec:
 
     Parameters
     ----------
-    hand : {"barrett", "icub"}
+    hand : str
+        A built-in hand's name or a hand file's path (:func:`graspgmm.hands.get_hand`).
     object : str
         A built-in object name or a mesh path (Barrett); ``cylinder``, ``cuboid`` or
         ``sq:a1,a2,a3,eps1,eps2`` (iCub).
     scale : float
         Mesh units to metres (Barrett).
     mu : float, optional
-        Coulomb friction; default :data:`graspgmm.quality.DEFAULT_MU`.
+        Coulomb friction; default the hand file's, else :data:`graspgmm.quality.DEFAULT_MU`.
     contact_model : {"soft", "hard"}, optional
-        Default :data:`graspgmm.quality.DEFAULT_CONTACT_MODEL` (Barrett).
+        Default the hand file's, else :data:`graspgmm.quality.DEFAULT_CONTACT_MODEL` (lattice).
     aim : {"center", "surface", "mixed"}
         Palm-normal rule of the lattice sampler.
     approach : bool
@@ -63,11 +68,20 @@ def build_task(spec: GenerationSpec, candidates: int):
     Raises
     ------
     ValueError
-        An unknown hand, or settings its generator refuses.
+        An unknown hand or a bad hand file (:class:`graspgmm.hands.HandError`), or settings
+        its generator refuses.
     graspgmm.generation.nlp.IpoptMissingError
         ``hand="icub"`` without a working cyipopt/Ipopt.
     """
-    if spec.hand == "icub":
+    from graspgmm.hands import get_hand
+
+    hand = get_hand(spec.hand)  # an unknown name or a bad file: HandError, a ValueError
+    if hand.defaults.sampler == "optimization":
+        if hand.ref != "icub":
+            raise ValueError(
+                f"hand {hand.name!r}: the optimization sampler is the built-in iCub hand's "
+                'superquadric program; a hand file\'s hand uses sampler = "lattice"'
+            )
         from graspgmm.generation.nlp import NlpSettings
         from graspgmm.generation.optimization import ICubOptimizationTask
 
@@ -79,24 +93,25 @@ def build_task(spec: GenerationSpec, candidates: int):
         if spec.stall_checks is not None:
             kw["stall_checks"] = tuple(spec.stall_checks)
         return ICubOptimizationTask(spec.object, mass=spec.mass, settings=NlpSettings(**kw))
-    if spec.hand == "barrett":
-        from graspgmm import quality
-        from graspgmm.generation.lattice import LatticeTask
+    from graspgmm import quality
+    from graspgmm.generation.lattice import LatticeTask
 
-        return LatticeTask(
-            spec.hand,
-            spec.object,
-            spec.scale,
-            candidates,
-            mu=quality.DEFAULT_MU if spec.mu is None else spec.mu,
-            contact_model=spec.contact_model or quality.DEFAULT_CONTACT_MODEL,
-            aim=spec.aim,
-            approach=spec.approach,
-        )
-    known = ", ".join(f"{h} ({how})" for h, how in HANDS.items())
-    raise ValueError(f"unknown hand {spec.hand!r}; known: {known}")
+    mu = spec.mu if spec.mu is not None else hand.defaults.mu
+    model = spec.contact_model or hand.defaults.contact_model
+    return LatticeTask(
+        hand.ref,
+        spec.object,
+        spec.scale,
+        candidates,
+        mu=quality.DEFAULT_MU if mu is None else mu,
+        contact_model=model or quality.DEFAULT_CONTACT_MODEL,
+        aim=spec.aim,
+        approach=spec.approach,
+    )
 
 
 def chunk_size(hand: str) -> int:
     """Work items per resumable part file for ``hand``'s generator (does not change the data)."""
-    return ICUB_CHUNK if hand == "icub" else DEFAULT_CHUNK
+    from graspgmm.hands import get_hand
+
+    return ICUB_CHUNK if get_hand(hand).defaults.sampler == "optimization" else DEFAULT_CHUNK

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ClosingStage", "Finger", "Hand", "HandError", "Joint"]
+__all__ = ["ClosingStage", "Finger", "Hand", "HandDefaults", "HandError", "Joint"]
 
 
 class HandError(ValueError):
@@ -54,8 +54,9 @@ class ClosingStage:
     """One stage of a finger's closing motion.
 
     During a stage the joints in ``rates`` move together, joint ``j`` by ``rates[j] * s`` for a
-    stage parameter ``s >= 0`` (radians of the first joint listed), starting from where the
-    previous stage stopped. The stage ends at the smallest ``s`` at which
+    stage parameter ``s >= 0``, starting from where the previous stage stopped. A positive rate
+    closes towards the joint's upper limit, a negative one towards its lower limit (a gripper
+    whose fingers are open at the upper limit). The stage ends at the smallest ``s`` at which
 
     * a link in ``halt_links`` touches the object: the whole finger stops;
     * a link in ``switch_links`` touches the object: the finger goes on with the next stage;
@@ -64,7 +65,7 @@ class ClosingStage:
     Parameters
     ----------
     rates : dict of str to float
-        Joint name to rate; rates are positive (fingers close towards their upper limit).
+        Joint name to rate; nonzero and finite, its sign the closing direction.
     halt_links, switch_links : tuple of str
         Link names, all belonging to the finger.
     """
@@ -74,8 +75,8 @@ class ClosingStage:
     switch_links: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        if not self.rates or any(not (r > 0 and np.isfinite(r)) for r in self.rates.values()):
-            raise HandError(f"closing stage needs positive finite rates, got {self.rates}")
+        if not self.rates or any(not (r != 0 and np.isfinite(r)) for r in self.rates.values()):
+            raise HandError(f"closing stage needs nonzero finite rates, got {self.rates}")
 
 
 @dataclass(frozen=True)
@@ -90,11 +91,19 @@ class Finger:
         URDF link names of the finger, proximal to distal.
     stages : tuple of ClosingStage
         Closing program, executed in order.
+    tip_link : str, optional
+        The link whose fingertip point the planner's geometry check reports; default the last
+        of ``links``.
+    tip_point : tuple of 3 floats, optional
+        The fingertip point in ``tip_link``'s frame; default the centre of that link's far end
+        (:mod:`graspgmm.geometry`).
     """
 
     name: str
     links: tuple[str, ...]
     stages: tuple[ClosingStage, ...]
+    tip_link: str = ""
+    tip_point: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if not self.links or not self.stages:
@@ -105,6 +114,59 @@ class Finger:
                 raise HandError(
                     f"finger {self.name!r}: stage names links {stray - set(self.links)}"
                 )
+        if not self.tip_link:
+            object.__setattr__(self, "tip_link", self.links[-1])
+        if self.tip_link not in self.links:
+            raise HandError(f"finger {self.name!r}: tip link {self.tip_link!r} is not its link")
+        if self.tip_point is not None:
+            tip = tuple(float(v) for v in self.tip_point)
+            if len(tip) != 3 or not np.all(np.isfinite(tip)):
+                raise HandError(f"finger {self.name!r}: tip point must be 3 finite numbers")
+            object.__setattr__(self, "tip_point", tip)
+
+
+@dataclass(frozen=True)
+class HandDefaults:
+    """What a hand brings besides its kinematics: its generator and default settings.
+
+    Parameters
+    ----------
+    sampler : {"lattice", "optimization"}
+        ``graspgmm generate``'s generator: the lattice of palm poses closed in simulation
+        (any hand), or the superquadric IPOPT program (the built-in iCub hand only).
+    extra : str, optional
+        The package extra the hand needs besides ``sim`` (``"icub"``: cyipopt, icub-models).
+    mu : float, optional
+        Coulomb friction of the generator when ``--mu`` is not given.
+    contact_model : {"soft", "hard"}, optional
+        Contact model of the generator when ``--contact-model`` is not given.
+    lift_prune_queries, lift_rounds : int, optional
+        ``graspgmm fit``'s lift pruning defaults for this hand (queries, most rounds).
+    lift_min_hold : float, optional
+        ``graspgmm fit``'s lift pruning hold rate for this hand.
+    """
+
+    sampler: str = "lattice"
+    extra: str | None = None
+    mu: float | None = None
+    contact_model: str | None = None
+    lift_prune_queries: int | None = None
+    lift_rounds: int | None = None
+    lift_min_hold: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.sampler not in ("lattice", "optimization"):
+            raise HandError(f"sampler must be 'lattice' or 'optimization', not {self.sampler!r}")
+        if self.contact_model not in (None, "soft", "hard"):
+            raise HandError(f"contact model must be 'soft' or 'hard', not {self.contact_model!r}")
+        if self.mu is not None and not (np.isfinite(self.mu) and self.mu >= 0):
+            raise HandError(f"friction must be a finite number >= 0, not {self.mu}")
+        for what in ("lift_prune_queries", "lift_rounds"):
+            v = getattr(self, what)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 0):
+                raise HandError(f"{what} must be an integer >= 0, not {v!r}")
+        if self.lift_min_hold is not None and not 0.0 <= self.lift_min_hold <= 1.0:
+            raise HandError(f"lift_min_hold must be within [0, 1], not {self.lift_min_hold}")
 
 
 @dataclass(frozen=True)
@@ -134,6 +196,11 @@ class Hand:
         The fingers and their closing programs.
     contact_links : tuple of str
         All links whose contacts with the object count for grasp quality (palm included).
+    ref : str, optional
+        What a dataset's ``hand`` field stores to rebuild this hand: a built-in hand's name
+        or a hand file's absolute path (default ``name``).
+    defaults : HandDefaults, optional
+        The hand's generator and default settings (:class:`HandDefaults`).
     """
 
     name: str
@@ -146,8 +213,12 @@ class Hand:
     fingers: tuple[Finger, ...]
     contact_links: tuple[str, ...]
     couplings: dict[str, tuple[str, float]] = field(default_factory=dict)
+    ref: str = ""
+    defaults: HandDefaults = field(default_factory=lambda: HandDefaults())
 
     def __post_init__(self) -> None:
+        if not self.ref:
+            object.__setattr__(self, "ref", self.name)
         if not Path(self.urdf_path).is_file():
             raise HandError(f"hand {self.name!r}: URDF not found at {self.urdf_path}")
         names = self.joint_names
@@ -165,6 +236,11 @@ class Hand:
         off = np.asarray(self.palm_offset, dtype=float)
         if off.shape != (7,) or not np.all(np.isfinite(off)):
             raise HandError("palm_offset must be a finite 7-vector")
+        if abs(float(np.linalg.norm(off[3:])) - 1.0) > 1e-6:
+            raise HandError(
+                f"hand {self.name!r}: the palm frame's quaternion {off[3:].tolist()} is not a "
+                "rotation (its norm is not 1)"
+            )
         object.__setattr__(self, "palm_offset", off)
 
     @property

@@ -33,13 +33,12 @@ and middle knuckles, z out of the palm along the approach direction (URDF ``-z``
 from __future__ import annotations
 
 import functools
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from graspgmm.hands.base import ClosingStage, Finger, Hand, Joint
+from graspgmm.hands import get_hand
 from graspgmm.hands.kinematics import KinematicTree, transform
 
 __all__ = [
@@ -48,7 +47,6 @@ __all__ = [
     "OUTPUT_JOINTS",
     "THUMB_OPPOSITION",
     "ICubHand",
-    "icub_hand",
     "icub_models_dir",
     "shared_icub",
 ]
@@ -172,53 +170,12 @@ class ICubHand:
         self.upper = self.coupling.T @ hi
         self.palm_in_link = transform(_PALM_ROTATION, _PALM_ORIGIN)
         self.link_in_palm = np.linalg.inv(self.palm_in_link)
-        self.pads = tuple(self._pad(link) for link in FINGERTIP_LINKS)
-        self.hand = self._as_hand()
-
-    def _as_hand(self) -> Hand:
-        """The generic :class:`~graspgmm.hands.base.Hand` description of this hand."""
-        lo, hi = self.tree.limits()
-        joints = tuple(
-            Joint(n, float(a), float(b))
-            for n, a, b in zip(self.tree.joint_names, lo, hi, strict=True)
-        )
-
-        def finger(name: str, prefix: str, proximal_links: tuple[str, ...]) -> Finger:
-            links = (
-                *proximal_links,
-                f"l_hand_{prefix}_medial_link",
-                f"l_hand_{prefix}_fingertip_link",
-            )
-            # Proximal and distal flex together, as one motor drives both on the real hand
-            # (module docstring); the fingertip halts the finger.
-            stage = ClosingStage(
-                rates={
-                    f"l_hand_{prefix}_proximal_joint": 1.0,
-                    f"l_hand_{prefix}_distal_joint": 1.0,
-                },
-                halt_links=(f"l_hand_{prefix}_fingertip_link",),
-                switch_links=tuple(links[:-1]),
-            )
-            return Finger(name, links, (stage,))
-
-        fingers = (
-            finger("thumb", "thumb", ("l_hand_thumb_proximal_link",)),
-            finger("index", "index", ("l_hand_index_proximal_link",)),
-            finger("middle", "medium", ()),
-        )
-        contact = tuple(dict.fromkeys(link for f in fingers for link in f.links))
-        # palm frame rotation diag(1, -1, -1) is a half turn about x: quaternion (1, 0, 0, 0)
-        offset = np.array([*_PALM_ORIGIN, 1.0, 0.0, 0.0, 0.0])
-        return Hand(
-            name="icub",
-            urdf_path=self.pybullet_urdf,
-            palm_link=self.tree.root,
-            palm_offset=offset,
-            joints=joints,
-            output_joints=OUTPUT_JOINTS,
-            pregrasp=dict(FIXED_JOINTS),
-            fingers=fingers,
-            contact_links=("l_hand_palm_link", *contact),
+        #: The generic description, read from the built-in hand file ``data/icub.toml``.
+        self.hand = get_hand("icub")
+        tips = {f.tip_link: f.tip_point for f in self.hand.fingers}
+        self.pads = tuple(
+            ContactPad(link=link, point=np.array(tips[link]), normal=_PAD_DIRECTION.copy())
+            for link in FINGERTIP_LINKS
         )
 
     # ----------------------------------------------------------------- joints
@@ -262,7 +219,9 @@ class ICubHand:
             parts.setdefault(m.link, []).append(mesh)
         return {link: trimesh.util.concatenate(ms).convex_hull for link, ms in parts.items()}
 
-    def _pad(self, link: str) -> ContactPad:
+    def support_pad(self, link: str) -> ContactPad:
+        """The pad of fingertip ``link`` computed from its hull, which the hand file's
+        ``tip_point`` of that finger holds (a test checks they agree)."""
         hull = self.link_hulls[link]
         verts = np.asarray(hull.vertices)
         # Support point of the hull in the pad direction: the vertex furthest along it.
@@ -333,32 +292,13 @@ class ICubHand:
         return out
 
     # ----------------------------------------------------------------- pybullet
-    @functools.cached_property
+    @property
     def pybullet_urdf(self) -> Path:
-        """A copy of the URDF with absolute mesh paths, which PyBullet loads directly."""
-        text = self.urdf_source.read_text()
-        text = text.replace("package://iCub/", str(icub_models_dir()) + "/")
-        out_dir = Path(tempfile.mkdtemp(prefix="graspgmm_icub_"))
-        path = out_dir / "left_hand_mk3.urdf"
-        path.write_text(text)
-        return path
+        """The URDF with absolute mesh paths, which PyBullet loads directly."""
+        return Path(self.hand.urdf_path)
 
 
 @functools.lru_cache(maxsize=1)
 def shared_icub() -> ICubHand:
     """The iCub model, built once per process (parsing its URDF and meshes is slow)."""
     return ICubHand()
-
-
-def icub_hand() -> Hand:
-    """The iCub hand as a generic :class:`~graspgmm.hands.base.Hand` (registered as "icub")."""
-    return shared_icub().hand
-
-
-def _register() -> None:
-    from graspgmm.hands import HAND_FACTORIES
-
-    HAND_FACTORIES.setdefault("icub", icub_hand)
-
-
-_register()

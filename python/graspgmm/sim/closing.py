@@ -105,7 +105,7 @@ class ClosingProgram:
             if not active:
                 break
             for st in active:
-                q[st["idx"]] = np.minimum(st["q0"] + st["rates"] * st["s"], upper[st["idx"]])
+                q[st["idx"]] = self._stage_joints(st, lower, upper)
             self.set_joints(q)
             bound = self.link_distances(hull=True)
             # Only links within tol of the hull can be within tol of the object; the exact
@@ -134,9 +134,7 @@ class ClosingProgram:
                         st["lo"] = st["s"]
                     if st["hi"] - st["lo"] < st["bis_tol"]:
                         st["s"] = st["lo"]
-                        q[st["idx"]] = np.minimum(
-                            st["q0"] + st["rates"] * st["s"], upper[st["idx"]]
-                        )
+                        q[st["idx"]] = self._stage_joints(st, lower, upper)
                         self._event(st, q, st["hit"])
                     else:
                         st["s"] = 0.5 * (st["lo"] + st["hi"])
@@ -153,6 +151,12 @@ class ClosingProgram:
                 st["s"] = min(st["s"] + step, st["smax"])
         self.set_joints(np.clip(q, lower, upper))
         return self._q.copy()
+
+    @staticmethod
+    def _stage_joints(st: dict, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        """The stage's joints at its parameter ``s``: ``q0 + rates * s`` within the limits."""
+        idx = st["idx"]
+        return np.clip(st["q0"] + st["rates"] * st["s"], lower[idx], upper[idx])
 
     def _event(self, st: dict, q: np.ndarray, touching: list[int]) -> None:
         stage = st["f"].stages[st["stage"]]
@@ -173,9 +177,10 @@ class ClosingProgram:
         names = list(stage.rates)
         idx = np.array([self.hand.joint_index(n) for n in names])
         rates = np.array([stage.rates[n] for n in names])
-        upper = self.hand.upper[idx]
+        # Each joint runs towards the limit its rate's sign points at.
+        limit = np.where(rates > 0, self.hand.upper[idx], self.hand.lower[idx])
         q0 = q[idx].copy()
-        smax = float(np.min((upper - q0) / rates))
+        smax = float(np.min((limit - q0) / rates))
         if smax <= 1e-9:
             self._next_stage(st, q)
             return
@@ -183,8 +188,12 @@ class ClosingProgram:
         moving, v = [], {}
         for ln in f.links:
             li = self._link_index[ln]
+            # A revolute joint moves a point of the link by at most |rate| * (its distance
+            # from the joint); a prismatic one by |rate| exactly.
             bound = sum(
-                r * self._reach[li][j] for j, r in pb_joints.items() if j in self._reach[li]
+                abs(r) * (1.0 if j in self._prismatic else self._reach[li][j])
+                for j, r in pb_joints.items()
+                if j in self._reach[li]
             )
             if bound > 0:
                 moving.append(li)

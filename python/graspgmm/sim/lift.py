@@ -14,6 +14,8 @@ if TYPE_CHECKING:  # the scene imports PyBullet, which prints a banner on import
     from graspgmm.sim.scene import Scene
 
 DEFAULT_LIFT_SQUEEZE = 0.05
+#: A prismatic finger's squeeze (m): about what 0.05 rad gives at a 10 cm finger.
+DEFAULT_LIFT_SQUEEZE_DISTANCE = 0.005
 #: Contact stiffness (N/m) and damping (N s/m) of every hand link and the lift test's free
 #: object: compliant fingertip pads (docs/evaluation.md, lift test).
 DEFAULT_LIFT_CONTACT_STIFFNESS = 3e4
@@ -171,7 +173,8 @@ class LiftTest:
     mass : float
         Object mass (kg).
     squeeze : float
-        Closing joints are driven this far (rad) past their closed angle; spread joints hold.
+        Closing revolute joints are driven this far (rad) past their closed angle, in their
+        closing direction; spread joints hold.
     max_shift, max_angle_deg : float
         Largest motion (m, degrees) of the object in any gravity phase that still holds.
     seconds, dt : float
@@ -179,7 +182,11 @@ class LiftTest:
         mesh-on-mesh grasps drift at PyBullet's 240 Hz. Not ``numSubSteps``, which would
         multiply every motor's torque bound by the number of substeps.
     max_torque, max_velocity : float
-        Motor bounds of each finger joint (N m, also capped by the URDF's effort; rad/s).
+        Motor bounds of each revolute finger joint (N m, also capped by the URDF's effort;
+        rad/s).
+    squeeze_distance, max_force, max_linear_velocity : float
+        The same for prismatic finger joints (a parallel-jaw gripper): m past the closed
+        position, N (also capped by the URDF's effort), m/s.
     settle : float
         Squeeze time without gravity (s) before the phases.
     link_inertia : float
@@ -213,6 +220,9 @@ class LiftTest:
         dt: float = 1e-3,
         max_torque: float = 1.0,
         max_velocity: float = 0.2,
+        squeeze_distance: float = DEFAULT_LIFT_SQUEEZE_DISTANCE,
+        max_force: float = 20.0,
+        max_linear_velocity: float = 0.05,
         settle: float = 0.5,
         link_inertia: float = 1e-3,
         spinning_friction: float = 0.01,
@@ -228,6 +238,8 @@ class LiftTest:
         self.steps, self.dt = round(seconds / dt), float(dt)
         self.settle_steps, self.max_velocity = round(settle / dt), float(max_velocity)
         self.link_inertia, self.max_torque = float(link_inertia), float(max_torque)
+        self.squeeze_distance, self.max_force = float(squeeze_distance), float(max_force)
+        self.max_linear_velocity = float(max_linear_velocity)
         margins = scene.margins()
         self.erode = max(v for k, v in margins.items() if k not in ("object", "hull"))
         self.hulls = free_object_hulls(scene.obj, self.erode)
@@ -244,8 +256,15 @@ class LiftTest:
             self.friction["contactStiffness"] = float(contact_stiffness)
             self.friction["contactDamping"] = float(contact_damping)
         hand = scene.hand
-        closing = {n for f in hand.fingers for st in f.stages for n in st.rates}
-        self.closing = np.array([n in closing for n in hand.joint_names])
+        # Each closing joint squeezes the way its first closing stage moves it: +1 towards the
+        # upper limit, -1 towards the lower; 0 holds (spread joints).
+        direction: dict[str, float] = {}
+        for f in hand.fingers:
+            for st in f.stages:
+                for n, r in st.rates.items():
+                    direction.setdefault(n, float(np.sign(r)))
+        self.direction = np.array([direction.get(n, 0.0) for n in hand.joint_names])
+        self.closing = self.direction != 0
         # Every world loads the scene's URDF: the same joint indices.
         self.joint_indices = scene.joint_indices
         self.cid = pb.connect(pb.DIRECT)
@@ -260,8 +279,18 @@ class LiftTest:
                 for j in self.joint_indices
             ]
         )
-        self.effort[self.effort <= 0] = self.max_torque
-        self.effort = np.minimum(self.effort, self.max_torque)
+        prismatic = np.array(
+            [
+                pb.getJointInfo(self.hand_id, j, physicsClientId=self.cid)[2] == pb.JOINT_PRISMATIC
+                for j in self.joint_indices
+            ]
+        )
+        # Revolute joints: torque (N m), prismatic ones: force (N), each capped by its bound.
+        cap = np.where(prismatic, self.max_force, self.max_torque)
+        self.effort[self.effort <= 0] = cap[self.effort <= 0]
+        self.effort = np.minimum(self.effort, cap)
+        self.squeeze_by_joint = np.where(prismatic, self.squeeze_distance, self.squeeze)
+        self.velocity_by_joint = np.where(prismatic, self.max_linear_velocity, self.max_velocity)
 
     def _build(self) -> None:
         """The test's world from scratch: the hand (base fixed) and the free object at rest."""
@@ -302,16 +331,19 @@ class LiftTest:
         (n_all,); ``record`` as in :meth:`gravity_phases`."""
         pb, cid = self.pb, self.cid
         hand = self.scene.hand
-        target = np.where(self.closing, np.minimum(q + self.squeeze, hand.upper), q)
+        squeezed = np.clip(q + self.direction * self.squeeze_by_joint, hand.lower, hand.upper)
+        target = np.where(self.closing, squeezed, q)
         self.present(q)
-        for j, tq, fe in zip(self.joint_indices, target, self.effort, strict=True):
+        for j, tq, fe, vmax in zip(
+            self.joint_indices, target, self.effort, self.velocity_by_joint, strict=True
+        ):
             pb.setJointMotorControl2(
                 self.hand_id,
                 j,
                 pb.POSITION_CONTROL,
                 targetPosition=float(tq),
                 force=float(fe),
-                maxVelocity=self.max_velocity,
+                maxVelocity=float(vmax),
                 physicsClientId=cid,
             )
         # Squeeze without gravity first: the object settles into the closed hand; the motion

@@ -308,9 +308,14 @@ class Scene(ClosingProgram):
         if missing:
             raise HandError(f"hand {self.hand.name!r}: names not in the URDF: {missing}")
         self._jidx = [joint_index[n] for n in self.hand.joint_names]
+        self._prismatic = set()
         for n, j in zip(self.hand.joint_names, self._jidx, strict=True):
-            if jtype[j] != pb.JOINT_REVOLUTE:
-                raise HandError(f"joint {n!r} is not revolute; only revolute joints can close")
+            if jtype[j] == pb.JOINT_PRISMATIC:
+                self._prismatic.add(j)
+            elif jtype[j] != pb.JOINT_REVOLUTE:
+                raise HandError(
+                    f"joint {n!r} is neither revolute nor prismatic; only those can close"
+                )
         self._parent = parent
         # Base placement: PyBullet positions a base by its inertial frame.
         dyn = pb.getDynamicsInfo(hid, -1, physicsClientId=cid)

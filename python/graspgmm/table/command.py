@@ -20,7 +20,6 @@ from graspgmm.argtypes import (
 from graspgmm.pipeline import STEPS
 from graspgmm.selection import (
     DEFAULT_LANDING_QUERIES,
-    DEFAULT_LIFT_PRUNE_QUERIES,
     DEFAULT_SUCCESS_K_RANGE,
     DEFAULT_SUCCESS_K_STEP,
     DEFAULT_SUCCESS_QUERIES,
@@ -132,10 +131,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="with --components success: after the landing pruning, lift-test the planned "
         "grasps of N more held-out queries and drop the components whose grasps hold less "
-        "often than --lift-min-hold (default: {barrett} on the Barrett rows, {icub} on the "
-        "iCub rows, whose lift test is 3-4 times slower; 0: off)".format(
-            **DEFAULT_LIFT_PRUNE_QUERIES
-        ),
+        "often than --lift-min-hold (default: the row's hand file's [fit] "
+        "lift_prune_queries, 600 for the Barrett and 200 for the iCub, whose lift test is "
+        "3-4 times slower; 0: off)",
     )
     p.add_argument(
         "--lift-min-hold",

@@ -8,10 +8,10 @@ from pathlib import Path
 from graspgmm.pipeline import STEPS, EvalSettings, FitSettings
 from graspgmm.selection import (
     DEFAULT_LANDING_QUERIES,
-    DEFAULT_LIFT_PRUNE_QUERIES,
     DEFAULT_SUCCESS_K_RANGE,
     DEFAULT_SUCCESS_K_STEP,
     DEFAULT_SUCCESS_QUERIES,
+    lift_prune_queries_for,
 )
 from graspgmm.table.rows import DEFAULT_STARTS, Row
 
@@ -55,7 +55,7 @@ class TableOptions:
         With ``components="success"``: queries per round of the landing pruning; 0 skips it.
     lift_prune_queries : int or None
         With ``components="success"``: queries of the lift pruning; 0 skips it; None: the
-        hand's :data:`DEFAULT_LIFT_PRUNE_QUERIES` (:meth:`lift_prune_for`).
+        hand file's ``[fit] lift_prune_queries`` (:meth:`lift_prune_for`).
     lift_min_hold : float or None
         The lift pruning's bar; None: the hand's (:meth:`lift_min_hold_for`).
     lift_rounds : int or None
@@ -116,7 +116,7 @@ class TableOptions:
             return 0
         if self.lift_prune_queries is not None:
             return int(self.lift_prune_queries)
-        return DEFAULT_LIFT_PRUNE_QUERIES.get(row.hand, 0)
+        return lift_prune_queries_for(row.hand)
 
     def lift_min_hold_for(self, row: Row) -> float:
         """The lift pruning's bar in ``row``'s fit."""
