@@ -7,6 +7,8 @@ import re
 from importlib import metadata
 from pathlib import Path
 
+from packaging.requirements import Requirement
+
 LOCK = Path(__file__).resolve().parent.parent / "requirements" / "lock.txt"
 _PIN = re.compile(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;#]+)")
 
@@ -24,6 +26,10 @@ def _normalized(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower()
 
 
+def _applies(req: Requirement) -> bool:
+    return req.marker is None or req.marker.evaluate()
+
+
 def test_lock_pins_every_direct_dependency():
     import tomllib
 
@@ -32,7 +38,8 @@ def test_lock_pins_every_direct_dependency():
     wanted = list(project["dependencies"])
     for reqs in project["optional-dependencies"].values():
         wanted += reqs
-    names = {_normalized(re.split(r"[<>=!~\[; ]", r, maxsplit=1)[0]) for r in wanted}
+    # A dependency whose marker leaves out this Python (tomli, for 3.10 only) has no pin.
+    names = {_normalized(r.name) for r in map(Requirement, wanted) if _applies(r)}
     names.discard("graspgmm")
     pinned = {_normalized(n) for n in _pins()}
     assert names <= pinned, f"not pinned in {LOCK.name}: {sorted(names - pinned)}"

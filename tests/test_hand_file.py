@@ -213,10 +213,12 @@ def test_cli_refuses_a_bad_hand_file_in_one_line(tmp_path):
 # ---------------------------------------------------------------- closing a parallel-jaw gripper
 
 
-def test_panda_fingers_slide_shut_onto_the_cuboid():
+def test_panda_fingers_slide_shut_onto_the_cuboid_and_lift_it():
     from scipy.spatial.transform import Rotation
 
     from graspgmm.objects import load_object
+    from graspgmm.scenario import ExecutorSpec
+    from graspgmm.sim.lift import LiftTest
     from graspgmm.sim.scene import Scene
 
     hand = get_hand("panda")
@@ -233,8 +235,19 @@ def test_panda_fingers_slide_shut_onto_the_cuboid():
         assert clearance > 0
         q = scene.close_fingers()
         c = scene.contacts(merge_radius=0.005)
+        # The lift test squeezes the prismatic fingers inwards (their closing direction): the
+        # 0.3 kg cuboid is held; 10 kg (98 N against two 20 N fingers with mu = 1) falls out.
+        spec = ExecutorSpec("panda", "cuboid", 1.0, 1.0, "soft", 0.005, 0.005, 1e-3)
+        lift = LiftTest(scene, spec)
+        assert np.array_equal(lift.direction, [-1.0, -1.0])
+        held = lift.run(q)
+        lift.close()
+        heavy = LiftTest(scene, spec, mass=10.0)
+        dropped = not heavy.run(q)
+        heavy.close()
     finally:
         scene.close()
+    assert held and dropped
     half_width = 0.5 * (hi[0] - lo[0])
     assert np.all(q > 0.0) and np.all(q < 0.04)
     # The pads meet the faces at x = +-half_width: two contacts, opposite normals.
@@ -352,3 +365,50 @@ def test_a_new_hand_from_its_file_generates_fits_and_plans(tmp_path):
         assert lo - 1e-9 <= g.joints[0] <= hi + 1e-9
         checked += bool(g.checked)
     assert checked == 20
+
+
+def test_the_grippers_approach_by_default_and_the_flag_overrides_the_file():
+    from graspgmm.generation.tasks import GenerationSpec, build_task
+
+    assert build_task(GenerationSpec("panda", "ashtray"), 10).approach is True
+    assert build_task(GenerationSpec("pr2", "ashtray", approach=False), 10).approach is False
+    assert build_task(GenerationSpec("barrett", "ashtray"), 10).approach is False
+    meta = build_task(GenerationSpec("pr2", "shoe"), 10).metadata()
+    assert meta["hand"] == "pr2" and meta["approach"] is True and "hand_name" not in meta
+
+
+def test_table_rows_of_the_grippers():
+    from graspgmm.table.rows import GROUPS, ROWS, resolve_rows
+
+    assert GROUPS["table"] == [n for n in ROWS if n.startswith(("icub_", "barrett_"))]
+    assert len(GROUPS["panda"]) == len(GROUPS["pr2"]) == 7
+    assert all(ROWS[n].hand in ("panda", "pr2") for n in GROUPS["grippers"])
+    (row,) = resolve_rows("pr2_cylinder")
+    assert row.hand == "pr2" and row.object == "cylinder" and row.paper is None
+
+
+def test_table_rows_of_a_hand_file(tmp_path):
+    from graspgmm.table.rows import TableError, resolve_rows
+
+    path = str(_two_finger_barrett(tmp_path).resolve())
+    (row,) = resolve_rows("two_finger_sphere", {"two_finger": path})
+    assert row.hand == path and row.object == "sphere" and row.label == "two_finger/sphere"
+    with pytest.raises(TableError, match="unknown row"):
+        resolve_rows("two_finger_sphere")
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "graspgmm",
+            "table",
+            "--hand",
+            str(tmp_path / "absent.json"),
+            "--out",
+            str(tmp_path / "t"),
+            "--rows",
+            "two_finger_sphere",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "absent.json: not found" in r.stderr.splitlines()[-1]

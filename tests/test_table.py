@@ -220,7 +220,7 @@ def test_resolve_rows():
         "graspit_shoe",
         "graspit_airplane",
     ]
-    assert len(table.resolve_rows("all")) == 9
+    assert len(table.resolve_rows("all")) == 9 + 14  # Table I, GraspIt!, both grippers
     with pytest.raises(table.TableError, match="unknown row"):
         table.resolve_rows("barrett_teapot")
     assert table.resolve_rows("barrett_sphere")[0].size == table.DEFAULT_CANDIDATES

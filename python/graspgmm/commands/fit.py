@@ -338,6 +338,14 @@ def settings_from_args(args: argparse.Namespace, hand=None, components: str | No
     )
 
 
+def _check_hand(ds) -> None:
+    """The dataset's hand loads (a built-in, or a hand file still where it was), before any
+    fitting: the geometry export and the success rule's simulator both need it."""
+    from graspgmm.hands import get_hand
+
+    get_hand(str(ds.metadata.get("hand")))
+
+
 def fit_from_args(args: argparse.Namespace, components: str | None = None):
     """Load ``args.data`` and run the sweep of the ``graspgmm fit`` options in ``args``
     (:func:`graspgmm.pipeline.fit_sweep`); returns ``(dataset, FitResult)``."""
@@ -345,6 +353,7 @@ def fit_from_args(args: argparse.Namespace, components: str | None = None):
     from graspgmm.pipeline import fit_sweep
 
     ds = GraspDataset.load(args.data)
+    _check_hand(ds)
     settings = settings_from_args(args, ds.metadata.get("hand"), components)
     return ds, fit_sweep(ds, args.data, settings)
 
@@ -357,6 +366,7 @@ def _fit(args: argparse.Namespace):
     from graspgmm.pipeline import fit
 
     ds = GraspDataset.load(args.data)
+    _check_hand(ds)
     settings = settings_from_args(args, ds.metadata.get("hand"))
     # PyBullet prints a banner from C when the success rule first loads it: not on stdout.
     with stdout_to_stderr():

@@ -125,10 +125,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--approach",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
+        default=None,
         help="not in the paper: move the open hand along its approach direction until it "
         "touches the object before closing (GraspIt!'s planner does this); about triples the "
-        "yield on thin objects",
+        "yield on thin objects (default: the hand file's [generator] approach, on for the "
+        "panda and pr2 grippers, off for the others)",
     )
     p.add_argument(
         "--chunk-size",

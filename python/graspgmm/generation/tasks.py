@@ -40,8 +40,9 @@ class GenerationSpec:
         Default the hand file's, else :data:`graspgmm.quality.DEFAULT_CONTACT_MODEL` (lattice).
     aim : {"center", "surface", "mixed"}
         Palm-normal rule of the lattice sampler.
-    approach : bool
-        Move the open hand along its approach axis until contact before closing (Barrett).
+    approach : bool, optional
+        Move the open hand along its approach axis until contact before closing (lattice);
+        None: the hand file's ``[generator] approach``.
     mass : float
         Object mass (kg) whose weight the grasp must hold (iCub).
     palm_cone_deg : float, optional
@@ -56,7 +57,7 @@ class GenerationSpec:
     mu: float | None = None
     contact_model: str | None = None
     aim: str = "center"
-    approach: bool = False
+    approach: bool | None = None
     mass: float = 0.1
     palm_cone_deg: float | None = None
     stall_checks: tuple | None = None
@@ -106,7 +107,7 @@ def build_task(spec: GenerationSpec, candidates: int):
         mu=quality.DEFAULT_MU if mu is None else mu,
         contact_model=model or quality.DEFAULT_CONTACT_MODEL,
         aim=spec.aim,
-        approach=spec.approach,
+        approach=hand.defaults.approach if spec.approach is None else spec.approach,
     )
 
 

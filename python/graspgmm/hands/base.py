@@ -136,6 +136,10 @@ class HandDefaults:
         (any hand), or the superquadric IPOPT program (the built-in iCub hand only).
     extra : str, optional
         The package extra the hand needs besides ``sim`` (``"icub"``: cyipopt, icub-models).
+    approach : bool
+        The lattice sampler's default for ``--approach``: move the open hand along its approach
+        axis until it touches before closing (the parallel-jaw grippers'; their open fingers
+        must straddle the object, which a palm pose off the surface seldom gives).
     mu : float, optional
         Coulomb friction of the generator when ``--mu`` is not given.
     contact_model : {"soft", "hard"}, optional
@@ -148,6 +152,7 @@ class HandDefaults:
 
     sampler: str = "lattice"
     extra: str | None = None
+    approach: bool = False
     mu: float | None = None
     contact_model: str | None = None
     lift_prune_queries: int | None = None
@@ -157,6 +162,8 @@ class HandDefaults:
     def __post_init__(self) -> None:
         if self.sampler not in ("lattice", "optimization"):
             raise HandError(f"sampler must be 'lattice' or 'optimization', not {self.sampler!r}")
+        if not isinstance(self.approach, bool):
+            raise HandError(f"approach must be true or false, not {self.approach!r}")
         if self.contact_model not in (None, "soft", "hard"):
             raise HandError(f"contact model must be 'soft' or 'hard', not {self.contact_model!r}")
         if self.mu is not None and not (np.isfinite(self.mu) and self.mu >= 0):

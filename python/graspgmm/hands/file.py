@@ -23,6 +23,7 @@ import hashlib
 import importlib.util
 import json
 import os
+import re
 import sysconfig
 import tempfile
 import xml.etree.ElementTree as ET
@@ -74,7 +75,7 @@ _TOP_KEYS = {
 _FINGER_KEYS = {"name", "links", "stages", "tip_link", "tip_point"}
 _STAGE_KEYS = {"rates", "halt_links", "switch_links"}
 _CONTACT_KEYS = {"links", "model", "friction"}
-_GENERATOR_KEYS = {"sampler", "extra"}
+_GENERATOR_KEYS = {"sampler", "extra", "approach"}
 _FIT_KEYS = {"lift_prune_queries", "lift_rounds", "lift_min_hold"}
 # Finite-difference step of the closing-direction check (rad or m of stage parameter).
 _SIGN_STEP = 1e-4
@@ -209,7 +210,8 @@ def prepared_urdf(
                 me.set("filename", str(path))
     text = ET.tostring(robot, encoding="unicode")
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
-    out = _cache_dir() / f"{name}-{digest}.urdf"
+    stem = re.sub(r"[^A-Za-z0-9_.-]", "_", name)  # a hand's name is not a path
+    out = _cache_dir() / f"{stem}-{digest}.urdf"
     if not out.is_file():
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = out.with_suffix(f".{os.getpid()}.tmp")
@@ -345,10 +347,10 @@ def load_hand_file(path: str | os.PathLike, *, ref: str | None = None) -> Hand:
     path = Path(path).resolve()
     try:
         return _load(path, ref)
-    except HandFileError as exc:
-        raise HandFileError(f"hand file {path}: {exc}") from None
-    except HandError as exc:  # a check of Hand, Finger or ClosingStage
-        raise HandFileError(f"hand file {path}: {exc}") from None
+    except HandError as exc:  # the file's checks, and those of Hand, Finger and ClosingStage
+        text = str(exc)
+        prefix = f"hand file {path}: "
+        raise HandFileError(text if text.startswith(prefix) else prefix + text) from None
 
 
 def _load(path: Path, ref: str | None) -> Hand:
@@ -500,6 +502,7 @@ def _load(path: Path, ref: str | None) -> Hand:
     defaults = HandDefaults(
         sampler=generator.get("sampler", "lattice"),
         extra=generator.get("extra"),
+        approach=generator.get("approach", False),
         mu=None if "friction" not in contact else _number(contact["friction"], "contact.friction"),
         contact_model=contact.get("model"),
         lift_prune_queries=fit.get("lift_prune_queries"),

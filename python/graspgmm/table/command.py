@@ -55,6 +55,15 @@ def _components(text: str) -> str:
     raise argparse.ArgumentTypeError(f"expected success, auto, cv, bic or K > 0, got {text!r}")
 
 
+def _hand_file(text: str) -> str:
+    """``--hand``: a hand file's absolute path (its content is checked when the table runs)."""
+    from graspgmm.hands import hand_ref, is_hand_file
+
+    if not is_hand_file(text):
+        raise argparse.ArgumentTypeError(f"expected a hand file (.toml or .json), got {text!r}")
+    return hand_ref(text)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``graspgmm table``."""
     p.add_argument(
@@ -71,8 +80,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="all",
         metavar="LIST",
         help="comma-separated rows or groups: all (default), table (Table I's six), "
-        "icub, barrett (built-in objects), graspit, a row name such as "
-        "barrett_shoe, or barrett_<built-in object>",
+        "icub, barrett (built-in objects), graspit (the Barrett's GraspIt! rows), panda, pr2, "
+        "grippers (both grippers' rows), a row name such as barrett_shoe, or "
+        "<hand>_<built-in object> (hand barrett, icub, panda or pr2)",
+    )
+    p.add_argument(
+        "--hand",
+        action="append",
+        default=[],
+        type=_hand_file,
+        metavar="FILE",
+        help="a hand file (docs/hand-format.md) whose rows --rows may name as "
+        "<its name>_<built-in object>, e.g. my_gripper_shoe; repeatable",
     )
     p.add_argument(
         "--queries",
@@ -275,9 +294,16 @@ def run_cli(args: argparse.Namespace) -> int:
 
     The working folder and, with ``--write-docs``, the docs files are checked before any row
     runs."""
+    from graspgmm.hands import BUILTIN_HANDS, get_hand
     from graspgmm.outputs import check_dir, check_file, write_text
 
-    rows = resolve_rows(args.rows)
+    hands = {}
+    for ref in args.hand:
+        hand = get_hand(ref)  # a bad file: HandFileError, one line and exit 2
+        if hand.name in BUILTIN_HANDS or hand.name in hands:
+            raise TableError(f"--hand {ref}: its name {hand.name!r} is taken; rename the hand")
+        hands[hand.name] = hand.ref
+    rows = resolve_rows(args.rows, hands)
     opts = options_from_args(args)
     check_dir(args.out, "table folder")
     doc = readme = None

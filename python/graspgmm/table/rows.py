@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = [
     "DEFAULT_CANDIDATES",
     "DEFAULT_STARTS",
+    "GRIPPERS",
+    "GRIPPER_GRASPIT_OBJECTS",
+    "GRIPPER_OBJECTS",
     "GROUPS",
     "ROWS",
     "Row",
@@ -35,7 +38,8 @@ class Row:
     name : str
         File stem of the row's outputs (``barrett_ashtray``).
     hand : str
-        ``barrett`` (lattice generator) or ``icub`` (IPOPT).
+        A built-in hand (``barrett``, ``panda``, ``pr2``: the lattice generator; ``icub``:
+        IPOPT), or a hand file's absolute path.
     object : str
         Built-in object name, or a mesh file name inside the GraspIt! folder (``graspit``).
     size : int
@@ -55,12 +59,19 @@ class Row:
 
     @property
     def label(self) -> str:
-        """``hand/object`` as printed in the table."""
+        """``hand/object`` as printed in the table (a hand file by its file name's stem)."""
         obj = f"{Path(self.object).stem} (GraspIt!)" if self.graspit else self.object
-        return f"{self.hand}/{obj}"
+        hand = Path(self.hand).stem if self.hand.endswith((".toml", ".json")) else self.hand
+        return f"{hand}/{obj}"
 
 
-#: Table I's six rows on the built-in objects, then the Barrett rows on the GraspIt! originals.
+#: The parallel-jaw grippers with rows of their own, and their objects with lattice candidates.
+GRIPPERS = ("panda", "pr2")
+GRIPPER_OBJECTS = (("ashtray", 12000), ("shoe", 15000), ("joystick", 12000), ("airplane", 15000))
+GRIPPER_GRASPIT_OBJECTS = (("ashtray.stl", 12000), ("shoe.stl", 15000), ("airplane_p51.stl", 15000))
+
+#: Table I's six rows on the built-in objects, the Barrett rows on the GraspIt! originals, then
+#: the grippers' rows.
 ROWS: dict[str, Row] = {
     r.name: r
     for r in (
@@ -75,19 +86,33 @@ ROWS: dict[str, Row] = {
         Row(
             "graspit_airplane", "barrett", "airplane_p51.stl", 20000, ("barrett", "airplane"), True
         ),
+        # The parallel-jaw grippers on the same objects (not in the paper). Their lattice
+        # candidates approach until contact and 1-3% of them close in force closure.
+        *(
+            Row(f"{hand}_{obj}", hand, obj, size, None)
+            for hand in GRIPPERS
+            for obj, size in GRIPPER_OBJECTS
+        ),
+        *(
+            Row(f"{hand}_graspit_{Path(obj).stem}", hand, obj, size, None, True)
+            for hand in GRIPPERS
+            for obj, size in GRIPPER_GRASPIT_OBJECTS
+        ),
     )
 }
 #: Named groups of rows for ``--rows``.
 GROUPS = {
     "all": list(ROWS),
-    "table": [n for n, r in ROWS.items() if not r.graspit],
+    "table": [n for n, r in ROWS.items() if r.paper is not None and not r.graspit],
     "icub": [n for n, r in ROWS.items() if r.hand == "icub"],
     "barrett": [n for n, r in ROWS.items() if r.hand == "barrett" and not r.graspit],
-    "graspit": [n for n, r in ROWS.items() if r.graspit],
+    "graspit": [n for n, r in ROWS.items() if r.graspit and r.hand == "barrett"],
+    **{hand: [n for n, r in ROWS.items() if r.hand == hand] for hand in GRIPPERS},
+    "grippers": [n for n, r in ROWS.items() if r.hand in GRIPPERS],
 }
 
 
-def resolve_rows(spec: str | Sequence[str]) -> list[Row]:
+def resolve_rows(spec: str | Sequence[str], hands: Mapping[str, str] | None = None) -> list[Row]:
     """Rows from names, groups and ad-hoc ``hand_object`` names.
 
     Parameters
@@ -95,8 +120,12 @@ def resolve_rows(spec: str | Sequence[str]) -> list[Row]:
     spec : str or sequence of str
         Comma-separated or listed names: a row of :data:`ROWS`, a group (``all``, ``table``:
         the six rows of Table I, ``icub``, ``barrett``: the four Barrett rows on built-in
-        objects, ``graspit``), or ``barrett_<object>`` / ``icub_<object>`` for another
-        built-in object (e.g. ``barrett_cylinder``, :data:`DEFAULT_CANDIDATES` candidates).
+        objects, ``graspit``: the Barrett's GraspIt! rows, ``panda``, ``pr2``, ``grippers``:
+        both grippers' rows), or ``<hand>_<object>`` for another built-in object (e.g.
+        ``barrett_cylinder``, ``panda_cylinder``, :data:`DEFAULT_CANDIDATES` candidates).
+    hands : mapping of str to str, optional
+        Hand files' names to their paths (``graspgmm table --hand FILE``): ``<name>_<object>``
+        is then a row of that hand on a built-in object.
 
     Returns
     -------
@@ -121,8 +150,14 @@ def resolve_rows(spec: str | Sequence[str]) -> list[Row]:
         elif name in ROWS:
             out[name] = ROWS[name]
         else:
-            hand, _, obj = name.partition("_")
-            if hand in ("barrett", "icub") and obj in BUILTIN_OBJECTS:
+            files = dict(hands or {})
+            # The longest hand name that prefixes the row: a hand file's name may hold "_".
+            known_hands = sorted([*files, "barrett", "icub", *GRIPPERS], key=len, reverse=True)
+            hand = next((h for h in known_hands if name.startswith(h + "_")), "")
+            obj = name[len(hand) + 1 :] if hand else ""
+            if hand in files and obj in BUILTIN_OBJECTS:
+                out[name] = Row(name, files[hand], obj, DEFAULT_CANDIDATES, None)
+            elif hand in ("barrett", "icub", *GRIPPERS) and obj in BUILTIN_OBJECTS:
                 if hand == "icub" and obj not in ("cylinder", "cuboid"):
                     raise TableError(f"the iCub generator knows cylinder and cuboid, not {obj!r}")
                 size = DEFAULT_STARTS if hand == "icub" else DEFAULT_CANDIDATES
@@ -130,7 +165,8 @@ def resolve_rows(spec: str | Sequence[str]) -> list[Row]:
             else:
                 known = ", ".join([*GROUPS, *ROWS])
                 raise TableError(
-                    f"unknown row {name!r}; known: {known}, or barrett_<built-in object>"
+                    f"unknown row {name!r}; known: {known}, or <hand>_<built-in object> for "
+                    f"hand barrett, icub, {', '.join(GRIPPERS)}"
                 )
     if not out:
         raise TableError("no rows selected")

@@ -69,6 +69,7 @@ def object_source(row: Row, opts: TableOptions) -> tuple[str | None, str]:
 
 def _run_row(res: RowResult, source: str, out: Path, opts: TableOptions, bar, log) -> None:
     from graspgmm.generation.tasks import GenerationSpec
+    from graspgmm.hands import get_hand
 
     row = res.row
     # A GraspIt! mesh is named by its file name and hash, so that its folder can move.
@@ -77,7 +78,8 @@ def _run_row(res: RowResult, source: str, out: Path, opts: TableOptions, bar, lo
     )
     result = run_pipeline(
         row.name,
-        GenerationSpec(row.hand, source),
+        # The hand's own approach default, stated: it is part of the step's recorded inputs.
+        GenerationSpec(row.hand, source, approach=get_hand(row.hand).defaults.approach),
         res.size,
         PipelinePaths.in_folder(out, row.name),
         fit_settings=opts.fit_settings(row),
