@@ -4,7 +4,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from graspgmm.hands.icub import FIXED_JOINTS, OUTPUT_JOINTS, ICubHand
+from graspgmm.hands.icub import OUTPUT_JOINTS, ICubHand
 from graspgmm.hands.kinematics import KinematicTree, UrdfParseError
 
 
@@ -64,7 +64,7 @@ def test_limits_and_couplings(hand):
     theta = (hand.lower + hand.upper) / 2
     full = hand.full_joints(theta)
     names = hand.tree.joint_names
-    for name, value in FIXED_JOINTS.items():
+    for name, value in hand.hand.pregrasp.items():
         assert full[names.index(name)] == value
     for k, name in enumerate(OUTPUT_JOINTS):
         assert full[names.index(name)] == theta[k]

@@ -9,13 +9,8 @@ from dataclasses import dataclass
 
 from graspgmm.generation.runner import DEFAULT_CHUNK
 
-__all__ = ["ICUB_CHUNK", "SAMPLERS", "GenerationSpec", "build_task", "chunk_size"]
+__all__ = ["ICUB_CHUNK", "GenerationSpec", "build_task", "chunk_size"]
 
-#: The generators a hand file can name (``[generator] sampler``), and what they do.
-SAMPLERS = {
-    "lattice": "a lattice of palm poses closed in simulation",
-    "optimization": "IPOPT on a superquadric, the built-in iCub hand only",
-}
 #: IPOPT starts per resumable part file: a start costs about a second, a lattice candidate
 #: milliseconds, so the iCub's parts are smaller.
 ICUB_CHUNK = 25

@@ -8,11 +8,11 @@ index 2, middle 2 and index adduction 1. Those are the model's output joints
 * ``l_hand_metacarpus_joint`` (thumb opposition, URDF range 0-80 deg) is a separate motor
   on the real hand (axis ``l_thumb_oppose`` in icub-models' ``conf_left_hand_mk3/
   left_hand_phys.ini``). It is not among the paper's 8 dimensions, so it is held at
-  :data:`THUMB_OPPOSITION` = 0.9 rad (52 deg). Why that value: sampling thumb/index/middle
-  configurations, it is where the thumb pad reaches the index/middle pads over the widest
-  range of apertures (median thumb-to-fingers distance 4.2 cm; 80 % of configurations
-  within 6 cm, against 28 % at 0 rad and a 3.3 cm median at 80 deg), which is what
-  tripod grasps of a 5 cm object need.
+  0.9 rad (52 deg), its pre-grasp value in ``data/icub.toml``. Why that value: sampling
+  thumb/index/middle configurations, it is where the thumb pad reaches the index/middle pads
+  over the widest range of apertures (median thumb-to-fingers distance 4.2 cm; 80 % of
+  configurations within 6 cm, against 28 % at 0 rad and a 3.3 cm median at 80 deg), which
+  is what tripod grasps of a 5 cm object need.
 * ``l_hand_pinky_proximal_joint`` and ``l_hand_pinky_distal_joint`` are driven by one
   motor on the real hand through a four-bar linkage (the ``icub_hand_mk3`` coupling of
   gazebo-yarp-plugins, ``HandMk3CouplingHandler``: the motor angle is proximal + distal and
@@ -43,9 +43,7 @@ from graspgmm.hands.kinematics import KinematicTree, transform
 
 __all__ = [
     "FINGERTIP_LINKS",
-    "FIXED_JOINTS",
     "OUTPUT_JOINTS",
-    "THUMB_OPPOSITION",
     "ICubHand",
     "icub_models_dir",
     "shared_icub",
@@ -63,16 +61,6 @@ OUTPUT_JOINTS: tuple[str, ...] = (
     "l_hand_index_adduction_joint",
 )
 
-#: Thumb opposition held fixed (rad); see the module docstring for why.
-THUMB_OPPOSITION = 0.9
-
-#: URDF joints not in the model and their fixed values (rad); see the module docstring.
-FIXED_JOINTS: dict[str, float] = {
-    "l_hand_metacarpus_joint": THUMB_OPPOSITION,
-    "l_hand_pinky_proximal_joint": 1.6580627893946132,  # URDF upper limit, 95 deg
-    "l_hand_pinky_distal_joint": 1.837831702350029,  # URDF upper limit, 105.3 deg
-}
-
 #: The three contact fingers, in force/contact order: thumb, index, middle.
 FINGERTIP_LINKS: tuple[str, ...] = (
     "l_hand_thumb_fingertip_link",
@@ -84,11 +72,6 @@ FINGERTIP_LINKS: tuple[str, ...] = (
 # flex towards link +z (the palmar side); the pad is on that side near the tip, tilted
 # towards the tip so that fingertip (not finger-side) contacts are modelled.
 _PAD_DIRECTION = np.array([np.sin(np.deg2rad(35.0)), 0.0, np.cos(np.deg2rad(35.0))])
-
-# Palm frame in l_hand_palm_link coordinates (see the module docstring). The origin is on
-# the palm's inner face (URDF z = -3 mm), at the middle of the palm.
-_PALM_ORIGIN = np.array([-0.03, -0.008, -0.003])
-_PALM_ROTATION = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 
 
 def icub_models_dir() -> Path:
@@ -154,24 +137,29 @@ class ICubHand:
         share = icub_models_dir()
         self.urdf_source = share / "robots" / "left_hand_mk3" / "model.urdf"
         self.tree = KinematicTree.from_urdf(self.urdf_source, {"iCub": share})
+        #: The generic description, read from the built-in hand file ``data/icub.toml``: the
+        #: fixed joints' values, the palm frame and the fingertip pads come from it.
+        self.hand = get_hand("icub")
         self.output_joints = OUTPUT_JOINTS
+        fixed = self.hand.pregrasp
         n_all = len(self.tree.joint_names)
         self.coupling = np.zeros((n_all, len(OUTPUT_JOINTS)))
         self.coupling_offset = np.zeros(n_all)
         index = {n: i for i, n in enumerate(self.tree.joint_names)}
         for k, name in enumerate(OUTPUT_JOINTS):
             self.coupling[index[name], k] = 1.0
-        for name, value in FIXED_JOINTS.items():
+        for name, value in fixed.items():
             self.coupling_offset[index[name]] = value
-        if set(OUTPUT_JOINTS) | set(FIXED_JOINTS) != set(self.tree.joint_names):
+        if set(OUTPUT_JOINTS) | set(fixed) != set(self.tree.joint_names):
             raise RuntimeError("icub-models' left_hand_mk3 joints changed; update icub.py")
         lo, hi = self.tree.limits()
         self.lower = self.coupling.T @ lo
         self.upper = self.coupling.T @ hi
-        self.palm_in_link = transform(_PALM_ROTATION, _PALM_ORIGIN)
+        from scipy.spatial.transform import Rotation
+
+        off = self.hand.palm_offset
+        self.palm_in_link = transform(Rotation.from_quat(off[3:]).as_matrix(), off[:3])
         self.link_in_palm = np.linalg.inv(self.palm_in_link)
-        #: The generic description, read from the built-in hand file ``data/icub.toml``.
-        self.hand = get_hand("icub")
         tips = {f.tip_link: f.tip_point for f in self.hand.fingers}
         self.pads = tuple(
             ContactPad(link=link, point=np.array(tips[link]), normal=_PAD_DIRECTION.copy())
