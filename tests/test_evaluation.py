@@ -262,10 +262,20 @@ def test_cli_json_has_every_field_and_report(trained, capfd, tmp_path):
     assert s["quality_train_mean"] == pytest.approx(float(np.mean(ds.epsilon)))
     # The baseline replays training grasps: in a deterministic scene they all succeed.
     assert s["baseline"]["success_rate"] == 1.0
+    # Closeness: motion in the normalized space, neighbour pairs, distinct grasps.
+    for part in (s, s["baseline"]):
+        assert part["hand_motion"]["normalized_median"] > 0
+        c = part["continuity"]
+        assert c["pairs"] == 6 and 0 <= c["switch_rate"] <= 1
+        assert 0 <= c["position_median_m"] <= c["position_p95_m"]
+        assert 1 <= part["variety"]["distinct_grasps"] <= 6
+    assert s["continuity_step"] == {"position_m": 0.01, "angle_deg": 5.0}
+    assert s["baseline"]["variety"]["distinct_grasps"] <= s["baseline"]["distinct_grasps"]
     rep = tmp_path / "rep"
     assert json.loads((rep / "results.json").read_text())["queries"] == 6
     assert len((rep / "results.csv").read_text().strip().splitlines()) == 7
-    assert "Table I" in (rep / "report.md").read_text()
+    report = (rep / "report.md").read_text()
+    assert "Table I" in report and "| distinct grasps (5 mm, 5°) |" in report
     assert (rep / "renders.png").stat().st_size > 1000
 
 

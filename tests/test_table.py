@@ -110,6 +110,10 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys):
     assert first[2][4] == str(summary["components"])
     assert first[2][5] == f"{100 * summary['success_rate']:.1f}%"
     assert "–" not in extra[2][1]  # success with the check off / on, both filled
+    close = _md_tables(md)[2]
+    assert close[0] == list(table.MD_CLOSENESS_COLUMNS) and close[2][0] == ROW
+    v, bv = checked["variety"], checked["baseline"]["variety"]
+    assert close[2][4] == f"{v['distinct_grasps']} ({bv['distinct_grasps']})"
     assert f"graspgmm table --out DIR --rows {ROW} --queries 20 --candidates 200" in md
 
     # The README's table comes from the same run, between its markers; the rest is kept.
@@ -238,6 +242,51 @@ def test_splice(tmp_path):
         with pytest.raises(table.TableError, match="exactly one"):
             table.splice(doc, "s")
         assert doc.read_text() == text
+
+
+def _gripper_result(name: str, robust: float, base: float) -> table.RowResult:
+    (row,) = table.resolve_rows(name)
+    summary = {"success_rate": 0.9, "queries": 20, "baseline": {"robust_success_rate": base}}
+    checked = {"success_rate": 0.95, "lift_rate": 0.9, "robust_success_rate": robust}
+    return table.RowResult(row, summary=summary, checked=checked)
+
+
+def test_a_run_without_table_i_rows_writes_the_other_hands_page(tmp_path):
+    results = [
+        _gripper_result("panda_shoe", 0.5, 0.1),
+        _gripper_result("pr2_ashtray", 0.8, 0.2),
+        _gripper_result("pr2_graspit_shoe", 0.6, 0.3),
+    ]
+    assert table.docs_page([r.row for r in results]) is table.HANDS_PAGE
+    assert table.docs_page(table.resolve_rows("barrett_shoe,panda_shoe")) is table.TABLE_I_PAGE
+    assert table.docs_page(table.resolve_rows("barrett_cylinder")) is table.TABLE_I_PAGE
+    page = table.render_page(results, _opts(tmp_path))
+    assert page.startswith("# Results: Hands beyond the paper\n")
+    assert "## Hands beyond the paper\n" in page and "## Against the paper" not in page
+    assert "{" not in page.replace("{title}", "")  # every field filled
+    readme = table.render_readme(results, _opts(tmp_path))
+    assert "[docs/results-hands.md](docs/results-hands.md)" in readme
+    ((head, _, success, lift),) = _md_tables(readme)
+    assert head == ["", "panda/shoe", "pr2/ashtray", "pr2/shoe (GraspIt!)"]
+    assert success == ["graspgmm", "95.0%", "95.0%", "95.0%"]
+    assert lift[0].startswith("lift test")  # no row of the paper's figures
+    assert "50.0%–50.0% of its Panda grasps, against 10.0%–10.0%; " in readme
+    assert "60.0%–80.0% of its PR2 grasps, against 20.0%–30.0% for replaying" in readme
+    # Table I's page keeps its comparison with the paper.
+    (icub,) = table.resolve_rows("icub_cylinder")
+    mixed = table.render_page([table.RowResult(icub, summary={}, checked={})], _opts(tmp_path))
+    assert mixed.startswith("# Results: Table I\n") and "## Against the paper\n" in mixed
+
+
+def test_write_docs_checks_the_pages_readme_markers_before_any_row(tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# R\n\n{table.README_BEGIN}\nold\n{table.README_END}\n")
+    argv = ["table", "--out", str(tmp_path / "run"), "--rows", "pr2_shoe", "--write-docs"]
+    argv += ["--docs", str(tmp_path / "page.md"), "--readme", str(readme), "--no-progress"]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "<!-- hands:begin -->" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "run" / "data").exists()
 
 
 def _fake_steps(monkeypatch) -> list:

@@ -1,7 +1,8 @@
 """The evaluation harness (paper, section IV and Table I): ``graspgmm evaluate MODEL``.
 
 Modules: :mod:`~graspgmm.evaluation.queries` (queries and object-pose noise),
-:mod:`~graspgmm.evaluation.baseline`, :mod:`~graspgmm.evaluation.evaluate`,
+:mod:`~graspgmm.evaluation.baseline`, :mod:`~graspgmm.evaluation.closeness` (hand motion,
+continuity, variety), :mod:`~graspgmm.evaluation.evaluate`,
 :mod:`~graspgmm.evaluation.stats` and :mod:`~graspgmm.evaluation.report`. The grasps are judged
 by :mod:`graspgmm.sim.judge`, the same judge generation uses.
 
@@ -42,7 +43,12 @@ Pipeline
    perturbation for both methods. The hand pose in the true object frame is
    ``T_noise^-1 * H``.
 6. **Hand motion**: position distance and rotation angle from the query pose to the executed
-   (nominal) pose, for both methods.
+   (nominal) pose, and the distance in the model's normalized query space, for both methods.
+7. **Continuity and variety** (:mod:`~graspgmm.evaluation.closeness`, no simulation): each
+   query's neighbour, 1 cm along a random direction and 5° about a random axis
+   (``default_rng([seed, i, 2])``), is planned and looked up too; the summary gives how far the
+   two grasps are (median, p95) and how often the component or the stored grasp switches. The
+   variety is the number of distinct grasps the queries get (leader clustering at 5 mm and 5°).
 
 Every per-query result depends only on ``seed`` and ``i``, never on the number of workers.
 

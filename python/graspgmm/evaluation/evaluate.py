@@ -16,6 +16,16 @@ import numpy as np
 import graspgmm
 from graspgmm.errors import EvaluationError
 from graspgmm.evaluation.baseline import NearestGraspBaseline, model_nbytes
+from graspgmm.evaluation.closeness import (
+    CONTINUITY_STEP_DEG,
+    CONTINUITY_STEP_M,
+    VARIETY_TOLERANCE_DEG,
+    VARIETY_TOLERANCE_M,
+    continuity,
+    distinct_grasps,
+    neighbour_queries,
+    normalized_motion,
+)
 from graspgmm.evaluation.queries import (
     DEFAULT_MAX_DISTANCE,
     DEFAULT_MIN_DISTANCE,
@@ -384,6 +394,11 @@ def evaluate(
         base.lookup(q_poses[k])
         look_ns[k] = time.perf_counter_ns() - a
 
+    # Continuity: each query's neighbour 1 cm and 5 deg away, planned and looked up.
+    nb_poses = neighbour_queries(q_poses, seed)
+    nb_batch, nb_pose, _ = _plan(planner, nb_poses)
+    nb_idx = base.query(nb_poses)
+
     # Executions: planner nominal and perturbed, baseline perturbed, and each distinct
     # training grasp the baseline picked, nominal (a replay; the same for every query using it).
     c = obj.center_of_mass
@@ -450,7 +465,17 @@ def evaluate(
         "hand_motion": {
             "position_median_m": float(np.median(mv_p)),
             "angle_median_deg": float(np.median(mv_a)),
+            "normalized_median": float(
+                np.median(normalized_motion(base.features, q_poses, p_pose))
+            ),
         },
+        "continuity": continuity(p_pose, nb_pose, batch.component, nb_batch.component),
+        "variety": {
+            "distinct_grasps": distinct_grasps(p_pose),
+            "position_tolerance_m": VARIETY_TOLERANCE_M,
+            "angle_tolerance_deg": VARIETY_TOLERANCE_DEG,
+        },
+        "continuity_step": {"position_m": CONTINUITY_STEP_M, "angle_deg": CONTINUITY_STEP_DEG},
         "memory_bytes": model_nbytes(model),
         "noise": {"position_sigma_m": float(noise_pos), "rotation_sigma_deg": float(noise_rot_deg)},
         "max_penetration_m": ps["max_penetration_m"],
@@ -473,6 +498,15 @@ def evaluate(
             "hand_motion": {
                 "position_median_m": float(np.median(bm_p)),
                 "angle_median_deg": float(np.median(bm_a)),
+                "normalized_median": float(
+                    np.median(normalized_motion(base.features, q_poses, ds.hand_pose[b_idx]))
+                ),
+            },
+            "continuity": continuity(ds.hand_pose[b_idx], ds.hand_pose[nb_idx], b_idx, nb_idx),
+            "variety": {
+                "distinct_grasps": distinct_grasps(ds.hand_pose[b_idx]),
+                "position_tolerance_m": VARIETY_TOLERANCE_M,
+                "angle_tolerance_deg": VARIETY_TOLERANCE_DEG,
             },
             "memory_bytes": int(base.nbytes),
             "distinct_grasps": len(uniq),

@@ -163,6 +163,7 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
         f"{s['hand_motion']['angle_median_deg']:.0f} | "
         f"{b['hand_motion']['position_median_m'] * 100:.1f}, "
         f"{b['hand_motion']['angle_median_deg']:.0f} |",
+        *_closeness_lines(s, b),
         "",
         f"Queries projected by the planner: {pct(s['projected_rate'])}. The baseline picked "
         f"{b['distinct_grasps']} distinct training grasps. "
@@ -185,6 +186,34 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
     ]
     written.append(write_text(out / "report.md", "\n".join(lines)))
     return written
+
+
+def _closeness_lines(s: dict, b: dict) -> list[str]:
+    """Rows of the planner-baseline table on continuity and variety (a summary written before
+    these measures has none)."""
+    if "continuity" not in s:
+        return []
+    step, sc, bc = s["continuity_step"], s["continuity"], b["continuity"]
+
+    def jump(c: dict) -> str:
+        return (
+            f"{c['position_median_m'] * 100:.1f} / {c['position_p95_m'] * 100:.1f} cm, "
+            f"{c['angle_median_deg']:.0f}° / {c['angle_p95_deg']:.0f}°"
+        )
+
+    tol = s["variety"]
+    return [
+        f"| median hand motion, normalized query space | "
+        f"{s['hand_motion']['normalized_median']:.2f} | "
+        f"{b['hand_motion']['normalized_median']:.2f} |",
+        f"| grasp jump for a query moved {step['position_m'] * 100:g} cm and "
+        f"{step['angle_deg']:g}° (median / p95) | {jump(sc)} | {jump(bc)} |",
+        f"| choice switched (component / stored grasp) | {pct(sc['switch_rate'])} | "
+        f"{pct(bc['switch_rate'])} |",
+        f"| distinct grasps ({tol['position_tolerance_m'] * 1e3:g} mm, "
+        f"{tol['angle_tolerance_deg']:g}°) | {tol['distinct_grasps']} | "
+        f"{b['variety']['distinct_grasps']} |",
+    ]
 
 
 def _render(result: dict, path: Path, count: int) -> Path:

@@ -7,8 +7,9 @@ geometry check off and on. Every step resumes (:mod:`graspgmm.pipeline`).
 
 Outputs in the working folder: ``results.md`` (the whole results page, from the package's
 template), ``readme.md`` (the README's result table), ``table.csv`` and ``table.json``;
-``--write-docs`` writes ``docs/results.md`` whole and splices the README's table between its
-markers.
+``--write-docs`` writes the results page whole (``docs/results.md`` for rows of the paper's
+hands, else ``docs/results-hands.md``, :func:`~graspgmm.table.markdown.docs_page`) and splices
+the README's table between the page's markers.
 
 Modules: :mod:`~graspgmm.table.rows` (the rows), :mod:`~graspgmm.table.options` (the settings),
 :mod:`~graspgmm.table.run` (running them), :mod:`~graspgmm.table.records` (CSV/JSON records),
@@ -19,11 +20,16 @@ Modules: :mod:`~graspgmm.table.rows` (the rows), :mod:`~graspgmm.table.options` 
 from graspgmm.pipeline import MANIFEST_VERSION, STEPS
 from graspgmm.table.command import add_arguments, options_from_args, run_cli, write_outputs
 from graspgmm.table.markdown import (
+    HANDS_PAGE,
+    MD_CLOSENESS_COLUMNS,
     MD_COLUMNS,
     MD_EXTRA_COLUMNS,
     README_BEGIN,
     README_END,
+    TABLE_I_PAGE,
+    DocsPage,
     command_line,
+    docs_page,
     render_page,
     render_readme,
     render_tables,
@@ -48,13 +54,17 @@ __all__ = [
     "DEFAULT_CANDIDATES",
     "DEFAULT_QUERIES",
     "DEFAULT_STARTS",
+    "HANDS_PAGE",
     "MANIFEST_VERSION",
+    "MD_CLOSENESS_COLUMNS",
     "MD_COLUMNS",
     "MD_EXTRA_COLUMNS",
     "README_BEGIN",
     "README_END",
     "ROWS",
     "STEPS",
+    "TABLE_I_PAGE",
+    "DocsPage",
     "Row",
     "RowResult",
     "TableError",
@@ -62,6 +72,7 @@ __all__ = [
     "add_arguments",
     "build_table",
     "command_line",
+    "docs_page",
     "estimate_full_seconds",
     "options_from_args",
     "render_page",

@@ -24,7 +24,15 @@ from graspgmm.selection import (
     DEFAULT_SUCCESS_K_STEP,
     DEFAULT_SUCCESS_QUERIES,
 )
-from graspgmm.table.markdown import README_BEGIN, README_END, render_page, render_readme, splice
+from graspgmm.table.markdown import (
+    HANDS_PAGE,
+    TABLE_I_PAGE,
+    check_markers,
+    docs_page,
+    render_page,
+    render_readme,
+    splice,
+)
 from graspgmm.table.options import (
     DEFAULT_LIFT_QUERIES,
     DEFAULT_QUERIES,
@@ -217,15 +225,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--write-docs",
         action="store_true",
-        help="write docs/results.md whole from this run and splice the README's result table "
-        "from it",
+        help=f"write the results page whole from this run (docs/{TABLE_I_PAGE.file} when a row "
+        f"is of the paper's hands, else docs/{HANDS_PAGE.file}) and splice the README's "
+        "result table from it",
     )
     p.add_argument(
         "--docs",
         type=Path,
         default=None,
         metavar="FILE",
-        help="the results page --write-docs writes (default: the repository's docs/results.md)",
+        help="the results page --write-docs writes (default: the repository's "
+        f"docs/{TABLE_I_PAGE.file} or docs/{HANDS_PAGE.file}, by the rows)",
     )
     p.add_argument(
         "--readme",
@@ -233,7 +243,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="FILE",
         help="the README --write-docs splices the result table into, between "
-        f"{README_BEGIN} and {README_END} (default: the repository's README.md)",
+        f"{TABLE_I_PAGE.begin} and {TABLE_I_PAGE.end} (or {HANDS_PAGE.begin} and "
+        f"{HANDS_PAGE.end}; default: the repository's README.md)",
     )
     p.add_argument(
         "--report-only",
@@ -308,17 +319,19 @@ def run_cli(args: argparse.Namespace) -> int:
     check_dir(args.out, "table folder")
     doc = readme = None
     if args.write_docs:
-        doc = args.docs if args.docs is not None else repo_root() / "docs" / "results.md"
+        page = docs_page(rows)
+        doc = args.docs if args.docs is not None else repo_root() / "docs" / page.file
         readme = args.readme if args.readme is not None else repo_root() / "README.md"
         check_file(doc, "docs file")
         check_file(readme, "README")
         if not readme.is_file():
             raise TableError(f"{readme} not found (--readme)")
+        check_markers(readme, page.begin, page.end)
     results = build_table(args.out, rows, opts)
     written = write_outputs(args.out, results, opts)
     if doc is not None:
         write_text(doc, (Path(args.out) / "results.md").read_text())
-        splice(readme, (Path(args.out) / "readme.md").read_text())
+        splice(readme, (Path(args.out) / "readme.md").read_text(), page.begin, page.end)
         written += [doc, readme]
     for r in results:
         s = r.summary

@@ -1,14 +1,17 @@
 """The table as Markdown: the whole results page from its template, and the README's table.
 
-``docs/results.md`` is :func:`render_page` of one run, written whole; the README's result table
-is :func:`render_readme` of the same records, spliced between :data:`README_BEGIN` and
-:data:`README_END`. Nothing in either is typed by hand.
+A run's page is :func:`render_page`, written whole, and its README table is
+:func:`render_readme` of the same records, spliced between its page's markers. Two pages exist
+(:func:`docs_page`): ``docs/results.md`` for a run with rows of the paper's hands, spliced
+between :data:`README_BEGIN` and :data:`README_END`, and ``docs/results-hands.md`` for a run of
+the other hands only (the grippers, a user's hand file). Nothing in either is typed by hand.
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
@@ -18,11 +21,17 @@ from graspgmm.table.rows import Row, TableError
 from graspgmm.table.run import RowResult
 
 __all__ = [
+    "HANDS_PAGE",
+    "MD_CLOSENESS_COLUMNS",
     "MD_COLUMNS",
     "MD_EXTRA_COLUMNS",
     "README_BEGIN",
     "README_END",
+    "TABLE_I_PAGE",
+    "DocsPage",
+    "check_markers",
     "command_line",
+    "docs_page",
     "render_page",
     "render_readme",
     "render_tables",
@@ -31,6 +40,46 @@ __all__ = [
 
 README_BEGIN = "<!-- results:begin -->"
 README_END = "<!-- results:end -->"
+
+
+@dataclass(frozen=True)
+class DocsPage:
+    """Where ``graspgmm table --write-docs`` writes a run.
+
+    Attributes
+    ----------
+    file : str
+        The page's file name in the repository's ``docs/``.
+    title : str
+        The page's title, after "Results: ".
+    begin, end : str
+        The README's markers around the run's table.
+    """
+
+    file: str
+    title: str
+    begin: str
+    end: str
+
+
+#: The page of the paper's hands' rows (the Barrett and iCub hands).
+TABLE_I_PAGE = DocsPage("results.md", "Table I", README_BEGIN, README_END)
+#: The page of the hands the paper did not test: the grippers and hand files.
+HANDS_PAGE = DocsPage(
+    "results-hands.md", "Hands beyond the paper", "<!-- hands:begin -->", "<!-- hands:end -->"
+)
+
+
+#: The hands of the paper's experiments: their rows go on :data:`TABLE_I_PAGE`.
+PAPER_HANDS = ("barrett", "icub")
+
+
+def docs_page(rows: Sequence[Row]) -> DocsPage:
+    """:data:`TABLE_I_PAGE` when any of ``rows`` is of a hand of the paper
+    (:data:`PAPER_HANDS`), else :data:`HANDS_PAGE`: a run of the grippers alone does not
+    overwrite Table I's page."""
+    return TABLE_I_PAGE if any(r.hand in PAPER_HANDS for r in rows) else HANDS_PAGE
+
 
 #: Columns of the Table I Markdown table (the paper's in brackets in each cell).
 MD_COLUMNS = (
@@ -135,6 +184,42 @@ def _extra_rows(recs: list[dict]) -> list[list[str]]:
     ]
 
 
+#: Columns of the third Markdown table: how close, steady and varied the grasps are.
+MD_CLOSENESS_COLUMNS = (
+    "row",
+    "hand motion, median cm / °: planner (nearest grasp)",
+    "grasp jump for a query moved 1 cm, 5°, median / p95 cm: planner (nearest grasp)",
+    "choice switched: planner (nearest grasp)",
+    "distinct grasps: planner (nearest grasp)",
+)
+
+
+def _closeness_rows(recs: list[dict]) -> list[list[str]]:
+    def motion(rec: dict, pre: str, suf: str) -> str:
+        m, d = rec[f"{pre}hand_motion_m{suf}"], rec[f"{pre}hand_motion_deg{suf}"]
+        return "–" if m is None else f"{100 * m:.1f} / {d:.0f}"
+
+    def jump(rec: dict, pre: str, suf: str) -> str:
+        m, p = rec[f"{pre}jump_median_m{suf}"], rec[f"{pre}jump_p95_m{suf}"]
+        return "–" if m is None else f"{100 * m:.1f} / {100 * p:.1f}"
+
+    def pair(f, rec: dict) -> str:
+        return f"{f(rec, '', '_checked')} ({f(rec, 'baseline_', '')})"
+
+    return [
+        [
+            rec["row"],
+            pair(motion, rec),
+            pair(jump, rec),
+            f"{_pct(rec['switch_rate_checked'])} ({_pct(rec['baseline_switch_rate'])})",
+            f"{_num(rec['distinct_grasps_checked'], 'd')} "
+            f"({_num(rec['baseline_distinct_grasps'], 'd')})",
+        ]
+        for rec in recs
+        if rec["distinct_grasps_checked"] is not None
+    ]
+
+
 def _settings(results: Sequence[RowResult], opts: TableOptions) -> str:
     comp = (
         f"K by grasp success on {opts.success_queries} queries per K (seed "
@@ -164,6 +249,15 @@ def render_tables(results: Sequence[RowResult], opts: TableOptions) -> str:
         "",
         *_table(MD_EXTRA_COLUMNS, _extra_rows(recs)),
     ]
+    closeness = _closeness_rows(recs)
+    if closeness:  # rows evaluated before these measures existed have none
+        lines += [
+            "",
+            "How close to the hand, how steady and how varied the grasps are, check on (the "
+            "nearest training grasp in brackets; distinct: clusters at 5 mm and 5°):",
+            "",
+            *_table(MD_CLOSENESS_COLUMNS, closeness),
+        ]
     notes = [f"`{r.row.name}`: {r.note}" for r in results if r.note]
     est = [
         (r.row.name, estimate_full_seconds(rec, opts, r.row))
@@ -235,11 +329,16 @@ def render_page(results: Sequence[RowResult], opts: TableOptions) -> str:
     """The whole results page: the package's template with the run's command, settings,
     tables and comparison with the paper."""
     template = resources.files("graspgmm.table").joinpath("results_template.md").read_text()
+    page = docs_page([r.row for r in results])
+    paper = (
+        "## Against the paper\n\n" + _render_paper(results) + "\n\n" if page is TABLE_I_PAGE else ""
+    )
     fields = {
+        "title": page.title,
         "command": command_line([r.row for r in results], opts) + " --write-docs",
         "settings": _settings(results, opts),
         "table": render_tables(results, opts),
-        "paper": _render_paper(results),
+        "paper": paper,
     }
     text = template
     for key, value in fields.items():
@@ -248,10 +347,14 @@ def render_page(results: Sequence[RowResult], opts: TableOptions) -> str:
 
 
 def render_readme(results: Sequence[RowResult], opts: TableOptions) -> str:
-    """The README's result table: success with the check on, the paper's, and the lift rate,
-    one column per row."""
+    """The README's result table: success with the check on, the paper's (on Table I's page),
+    and the lift rate, one column per row."""
     recs = table_records(results)
+    page = docs_page([r.row for r in results])
+    labels = [r.row.label for r in results]
     cols = ["", *[f"{rec['robot']}/{rec['object']}" for rec in recs]]
+    if page is HANDS_PAGE:
+        cols = ["", *labels]
     rows = [
         ["graspgmm", *[_pct(rec["success_checked"]) for rec in recs]],
         [
@@ -266,25 +369,52 @@ def render_readme(results: Sequence[RowResult], opts: TableOptions) -> str:
             ],
         ],
     ]
+    if page is HANDS_PAGE:
+        del rows[1]
     lift = min(opts.lift_queries, opts.queries)
     lines = [
         "Success (PyBullet: force-closure, within joint limits, no penetration beyond 1 mm), "
-        "planner with the check on (`graspgmm table`, [docs/results.md](docs/results.md); "
+        f"planner with the check on (`graspgmm table`, [docs/{page.file}](docs/{page.file}); "
         f"every row at {opts.queries:,} queries, lift test on the first {lift}):",
         "",
         *_table(cols, rows),
     ]
-    robust = [rec["robust_success_checked"] for rec in recs if rec["robot"] == "barrett"]
-    base = [rec["baseline_robust_success"] for rec in recs if rec["robot"] == "barrett"]
-    robust, base = [x for x in robust if x is not None], [x for x in base if x is not None]
-    if robust and base:
+    # Table I's sentence is the Barrett's (the iCub's superquadric grasps are not robust
+    # grasps by design); the other hands' page has one per hand.
+    hand_of = [label.split("/")[0] for label in labels]
+    hands = ["barrett"] if page is TABLE_I_PAGE else list(dict.fromkeys(hand_of))
+    spans = []
+    for hand in hands:
+        mine = [rec for rec, h in zip(recs, hand_of, strict=True) if h == hand]
+        robust = [x for x in (rec["robust_success_checked"] for rec in mine) if x is not None]
+        base = [x for x in (rec["baseline_robust_success"] for rec in mine) if x is not None]
+        if robust and base:
+            name = {"barrett": "Barrett", "panda": "Panda", "pr2": "PR2"}.get(hand, hand)
+            spans.append(
+                f"{_pct(min(robust))}–{_pct(max(robust))} of its {name} grasps, against "
+                f"{_pct(min(base))}–{_pct(max(base))}"
+            )
+    if spans:
         lines += [
             "",
             "Under 5 mm / 3° of object-pose noise the planner keeps "
-            f"{_pct(min(robust))}–{_pct(max(robust))} of its Barrett grasps, against "
-            f"{_pct(min(base))}–{_pct(max(base))} for replaying the nearest training grasp.",
+            + "; ".join(spans)
+            + " for replaying the nearest training grasp.",
         ]
     return "\n".join(lines)
+
+
+def _markers(doc: Path, text: str, begin: str, end: str) -> tuple[int, int]:
+    b, e = text.find(begin), text.find(end)
+    if b < 0 or e < b or text.count(begin) > 1 or text.count(end) > 1:
+        raise TableError(f"{doc}: need exactly one {begin} before exactly one {end}")
+    return b, e
+
+
+def check_markers(doc: Path, begin: str, end: str) -> None:
+    """Raise :class:`TableError` unless :func:`splice` can splice into ``doc`` (checked before a
+    long run)."""
+    _markers(doc, doc.read_text(), begin, end)
 
 
 def splice(doc: Path, section: str, begin: str = README_BEGIN, end: str = README_END) -> None:
@@ -298,9 +428,7 @@ def splice(doc: Path, section: str, begin: str = README_BEGIN, end: str = README
         Unless the file holds exactly one ``begin`` before exactly one ``end``.
     """
     text = doc.read_text()
-    b, e = text.find(begin), text.find(end)
-    if b < 0 or e < b or text.count(begin) > 1 or text.count(end) > 1:
-        raise TableError(f"{doc}: need exactly one {begin} before exactly one {end}")
+    b, e = _markers(doc, text, begin, end)
     new = text[:b] + f"{begin}\n{section.rstrip()}\n" + text[e:]
     tmp = doc.with_name(f".{doc.name}.{os.getpid()}.tmp")
     tmp.write_text(new)

@@ -30,6 +30,20 @@ def _ci(summary: dict, key: str) -> list:
     return [None, None] if ci is None else list(ci)
 
 
+def _closeness(s: dict, suffix: str, prefix: str = "") -> dict:
+    """Hand motion, continuity and variety of one method of an evaluation summary (all None
+    for a summary written before these measures)."""
+    motion, jump, variety = (s.get(k) or {} for k in ("hand_motion", "continuity", "variety"))
+    return {
+        f"{prefix}hand_motion_m{suffix}": motion.get("position_median_m"),
+        f"{prefix}hand_motion_deg{suffix}": motion.get("angle_median_deg"),
+        f"{prefix}jump_median_m{suffix}": jump.get("position_median_m"),
+        f"{prefix}jump_p95_m{suffix}": jump.get("position_p95_m"),
+        f"{prefix}switch_rate{suffix}": jump.get("switch_rate"),
+        f"{prefix}distinct_grasps{suffix}": variety.get("distinct_grasps"),
+    }
+
+
 def table_records(results: Sequence[RowResult]) -> list[dict]:
     """One flat record per row (the CSV's columns, the JSON's objects)."""
     from graspgmm.evaluation.evaluate import PAPER_TABLE_I
@@ -77,6 +91,8 @@ def table_records(results: Sequence[RowResult]) -> list[dict]:
             "baseline_robust_success": b.get("robust_success_rate"),
             "baseline_lift_rate": b.get("lift_rate"),
             "queries": s.get("queries"),
+            **_closeness(c, "_checked"),
+            **_closeness(c.get("baseline") or {}, "", "baseline_"),
             "seconds_generate": r.seconds("generate"),
             "seconds_fit": r.seconds("fit"),
             "seconds_evaluate": r.seconds("evaluate"),
