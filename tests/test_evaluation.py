@@ -191,6 +191,7 @@ def _strip(summary):
     for part in (s, s["baseline"]):
         part.pop("plan_time_us")
     s.pop("plan_time_core_us")
+    s["baseline"].pop("plan_time_core_us")
     s.pop("seconds")
     return s
 

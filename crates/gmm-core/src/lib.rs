@@ -50,6 +50,7 @@ mod hull;
 mod kinematics;
 mod linalg;
 pub mod model;
+pub mod nearest;
 pub mod planner;
 pub mod synthetic;
 
@@ -63,6 +64,7 @@ pub use geometry::GeometrySpec;
 pub use model::{
     GmmModel, Metadata, Normalization, MAX_MEAN, MAX_MODEL_BYTES, MAX_SCALE, MIN_SCALE, SCHEMA_VERSION,
 };
+pub use nearest::{NearestGrasp, NearestGrasps};
 pub use planner::{
     CheckOutcome, Grasp, Planner, PlannerConfig, QueryPlan, WorkBound, Workspace, DEFAULT_NARROW_PHASE,
     MAX_ATTEMPTS, MAX_BACKOFF_STEPS, MAX_DISTANCE_SETTING, MAX_NARROW_PHASE, MAX_QUERY,

@@ -1,4 +1,5 @@
-//! The query path must not touch the heap: a counting global allocator watches a million plans.
+//! The query path must not touch the heap: a counting global allocator watches a million plans
+//! and the nearest-grasp lookups.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -154,4 +155,26 @@ fn checked_plans_with_fallbacks_allocate_nothing() {
         0,
         "heap allocations during {checks} geometry checks"
     );
+}
+
+#[test]
+fn nearest_grasp_lookups_allocate_nothing() {
+    use gmm_core::synthetic::random_hand_poses;
+    use gmm_core::NearestGrasps;
+
+    let model = random_pose_model(4, OrientationEncoding::Rot6, 2, 3);
+    let stored = random_hand_poses(1500, 0.2, 4).concat();
+    let joints = vec![0.5; 2 * 1500];
+    let set = NearestGrasps::new(&model, &stored, &joints).unwrap();
+    let queries = random_hand_poses(1000, 0.3, 5);
+    let object = [0.1, 0.0, 0.2, 0.0, 0.0, 0.0, 1.0];
+    let mut found = 0usize;
+    ALLOCATIONS.store(0, Ordering::Relaxed);
+    COUNTING.with(|c| c.set(true));
+    for q in &queries {
+        found += set.lookup(q, &object).unwrap().index;
+    }
+    COUNTING.with(|c| c.set(false));
+    assert_eq!(ALLOCATIONS.load(Ordering::Relaxed), 0);
+    assert!(found > 0);
 }

@@ -7,6 +7,7 @@ mod convert;
 mod encoding;
 mod errors;
 mod model;
+mod nearest;
 mod planner;
 
 use pyo3::prelude::*;
@@ -32,6 +33,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<planner::PyPlanner>()?;
     m.add_class::<planner::PyGrasp>()?;
     m.add_class::<batch::PyGraspBatch>()?;
+    m.add_class::<nearest::PyNearestGrasps>()?;
     m.add_function(wrap_pyfunction!(control_loop::run_control_loop, m)?)?;
     m.add_function(wrap_pyfunction!(encoding::encode_orientation, m)?)?;
     m.add_function(wrap_pyfunction!(encoding::decode_orientation, m)?)?;

@@ -263,7 +263,7 @@ fn with_pose<R>(obj: &Bound<'_, PyAny>, name: &str, f: impl FnOnce(&[f64]) -> Py
 
 /// Batch inputs, validated while the GIL is held: hand poses (N, 7) and one object pose (7,) or
 /// one per row (N, 7). Returns the flat poses, as [`gmm_core::batch`] takes them.
-fn batch_poses(
+pub(crate) fn batch_poses(
     hand_poses: &Bound<'_, PyAny>,
     object_pose: &Bound<'_, PyAny>,
 ) -> PyResult<(Vec<f64>, Vec<f64>)> {

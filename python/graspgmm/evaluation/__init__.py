@@ -23,7 +23,7 @@ Pipeline
    Python (timings are reported, never asserted).
 3. **Baseline** (:class:`~graspgmm.evaluation.baseline.NearestGraspBaseline`): the training grasp
    nearest to the query in the model's normalized query space (position and encoded orientation),
-   by a k-d tree.
+   by an exact scan in the Rust core (:class:`graspgmm.NearestGrasps`).
 4. **Execution** (:class:`graspgmm.sim.judge.Executor`), the generator's own judge:
    place the open hand at the palm pose with the output joints and the hand's pre-grasp joints,
    measure the clearance, close the fingers until contact

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import pickle
-
 import numpy as np
-from scipy.spatial import cKDTree
 
 import graspgmm
 
@@ -14,8 +11,15 @@ __all__ = [
 ]
 
 
+_IDENTITY = np.array([0.0, 0, 0, 0, 0, 0, 1])
+
+
 class NearestGraspBaseline:
-    """The nearest training grasp in the model's normalized query space (k-d tree).
+    """The nearest training grasp in the model's normalized query space.
+
+    The lookup is :class:`graspgmm.NearestGrasps`, an exact scan in the Rust core, so that its
+    time compares with the planner's; :meth:`features` gives the same normalized features in
+    numpy (the tests check the two against brute force).
 
     Parameters
     ----------
@@ -34,8 +38,7 @@ class NearestGraspBaseline:
         self.scale = np.asarray(model.scale)[qd]
         self.hand_pose = np.ascontiguousarray(hand_pose, dtype=float)
         self.joints = np.ascontiguousarray(joints, dtype=float)
-        self.points = self.features(self.hand_pose)
-        self.tree = cKDTree(self.points)
+        self.core = graspgmm.NearestGrasps(model, self.hand_pose, self.joints)
 
     def features(self, poses: np.ndarray) -> np.ndarray:
         """Normalized query features, shape (N, n_query), of palm poses (N, 7)."""
@@ -44,18 +47,22 @@ class NearestGraspBaseline:
         return (np.hstack([poses[:, :3], enc]) - self.mean) / self.scale
 
     def query(self, poses: np.ndarray) -> np.ndarray:
-        """Index of the nearest training grasp, shape (N,), for poses (N, 7)."""
-        return self.tree.query(self.features(poses))[1].astype(np.int64)
+        """Index of the nearest training grasp, shape (N,), for poses (N, 7) (object frame)."""
+        return self.core.query(np.asarray(poses, dtype=float).reshape(-1, 7), _IDENTITY)[0]
 
     def lookup(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One query as a user calls it: the palm pose (7,) and output joints (n_out,)."""
-        i = int(self.tree.query(self.features(pose)[0])[1])
-        return self.hand_pose[i], self.joints[i]
+        _, _, hand, joints = self.core.lookup(pose, _IDENTITY)
+        return hand, joints
+
+    def time_lookups(self, poses: np.ndarray) -> np.ndarray:
+        """Nanoseconds of each lookup in the core, one call at a time, shape (N,)."""
+        return self.core.time_lookups(np.asarray(poses, dtype=float).reshape(-1, 7), _IDENTITY)
 
     @property
     def nbytes(self) -> int:
-        """Memory of the tree (its pickled form: nodes, indices, data) plus the stored grasps."""
-        return len(pickle.dumps(self.tree)) + self.hand_pose.nbytes + self.joints.nbytes
+        """Memory of the lookup in the core: the features, the stored poses and joints."""
+        return int(self.core.nbytes)
 
 
 def model_nbytes(model) -> int:

@@ -50,7 +50,7 @@ def normalized_motion(features, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ``features`` maps poses (N, 7) to normalized query features, e.g.
     :meth:`graspgmm.evaluation.baseline.NearestGraspBaseline.features` (position and encoded
     orientation, ``(x - mean) / scale``): the space the planner's Mahalanobis distances and the
-    baseline's k-d tree live in.
+    baseline's lookup live in.
     """
     return np.linalg.norm(features(a) - features(b), axis=1)
 

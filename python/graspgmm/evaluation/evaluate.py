@@ -393,6 +393,7 @@ def evaluate(
         a = time.perf_counter_ns()
         base.lookup(q_poses[k])
         look_ns[k] = time.perf_counter_ns() - a
+    look_core_ns = np.asarray(base.time_lookups(q_poses), dtype=float)
 
     # Continuity: each query's neighbour 1 cm and 5 deg away, planned and looked up.
     nb_poses = neighbour_queries(q_poses, seed)
@@ -481,7 +482,7 @@ def evaluate(
         "max_penetration_m": ps["max_penetration_m"],
         "query_distance_m": ps["query_distance_m"],
         "baseline": {
-            "method": "nearest training grasp (k-d tree, normalized query dims)",
+            "method": "nearest training grasp (exact scan in the Rust core, normalized query dims)",
             "success_rate": rate(success(base_nom)),
             "force_closure_rate": rate(base_nom[:, col["force_closure"]] > 0),
             "collision_free_rate": rate(base_nom[:, col["collision_free"]] > 0),
@@ -495,6 +496,7 @@ def evaluate(
             "lift_rate": rate(base_nom[:n_lift, col["lift"]] > 0) if n_lift else None,
             "lift_rate_ci95": rate_interval_of(base_nom[:n_lift, col["lift"]] > 0),
             "plan_time_us": timing_stats(look_ns),
+            "plan_time_core_us": timing_stats(look_core_ns),
             "hand_motion": {
                 "position_median_m": float(np.median(bm_p)),
                 "angle_median_deg": float(np.median(bm_a)),
