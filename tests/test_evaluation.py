@@ -13,7 +13,7 @@ from scipy import stats
 from scipy.spatial.transform import Rotation
 
 import graspgmm
-from graspgmm.cli import main
+from graspgmm.cli import build_parser, main
 from graspgmm.dataset import GraspDataset
 from graspgmm.errors import EvaluationError
 from graspgmm.evaluation.baseline import NearestGraspBaseline
@@ -450,3 +450,34 @@ def test_verified_icub_grasps_succeed_when_executed():
         res, _ = ex.execute(r.hand_pose, r.joints)
         assert res["feasible"] and res["collision_free"] and res["force_closure"], res
     ex.scene.close()
+
+
+def test_validation_keeps_the_grasps_that_pass_and_the_lookup_uses_only_them(trained, tmp_path):
+    from graspgmm.evaluation.report import write_report
+    from graspgmm.evaluation.validation import validate_grasps
+
+    model_path, _, ds, _ = trained
+    # The model of the whole set, judged against 15 of its grasps: 15 lift tests, not 100.
+    sub = GraspDataset.from_records(
+        ds.records()[:15], ds.metadata, ds.joints.shape[1], ds.joint_angles.shape[1]
+    )
+    sub.save(tmp_path / "sub.npz")
+    spec = ExecutorSpec.from_metadata(ds.metadata, 1e-3)
+    with pytest.raises(EvaluationError, match="draws"):
+        validate_grasps(spec, ds.hand_pose, ds.joints, noise_pos=0, noise_rot_deg=0, draws=0)
+
+    res = evaluate(
+        None, model=graspgmm.GmmModel.load(model_path), dataset=tmp_path / "sub.npz",
+        queries=6, lift_queries=2, workers=1, progress=False, validated_baseline=True,
+    )  # fmt: skip
+    v = res["summary"]["validated_baseline"]
+    assert v["of"] == 15 and 0 < v["validated"] <= 15 and v["validation_executions"] == 60
+    assert v["validated"] == round(15 * v["validated_rate"])
+    assert v["validated_rate"] <= min(v["validation_lift_rate"], v["validation_robust_rate"])
+    assert v["success_rate"] == 1.0 and v["lift_rate"] == 1.0  # only grasps that held
+    assert v["continuity"]["pairs"] == 6 and v["plan_time_core_us"]["p50"] > 0
+    assert 0 <= v["robust_success_rate"] <= 1 and v["variety"]["distinct_grasps"] >= 1
+    write_report(res, tmp_path / "rep", renders=0)
+    assert "| nearest validated grasp | |" in (tmp_path / "rep" / "report.md").read_text()
+    args = build_parser().parse_args(["evaluate", "m.json", "--validated-baseline"])
+    assert args.validated_baseline is True

@@ -104,6 +104,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="back-off repairs along the approach axis per try (default 0, at most 8)",
     )
     p.add_argument(
+        "--validated-baseline",
+        action="store_true",
+        help="also judge the nearest validated training grasp: every training grasp replayed, "
+        "lift-tested and perturbed 3 times first (about 24 executions per grasp)",
+    )
+    p.add_argument(
         "--out",
         type=Path,
         default=None,
@@ -156,19 +162,26 @@ def _run(args: argparse.Namespace) -> str:
         check_geometry=not args.no_check,
         max_attempts=args.max_attempts,
         backoff_steps=args.backoff_steps,
+        validated_baseline=args.validated_baseline,
     )
     s = res["summary"]
     if args.out is not None:
         write_report(res, args.out, renders=args.renders)
     if args.json:
         return json.dumps(json_clean(s))
-    b = s["baseline"]
+    b, v = s["baseline"], s.get("validated_baseline")
     return (
         f"{s['hand']}/{s['object']}, {s['queries']} queries, K = {s['components']}: "
         f"success {pct(s['success_rate'])} (force-closure {pct(s['force_closure_rate'])}"
         f", collision-free {pct(s['collision_free_rate'])}, feasible "
         f"{pct(s['feasible_rate'])}), robust {pct(s['robust_success_rate'])}; "
         f"baseline {pct(b['success_rate'])}, robust {pct(b['robust_success_rate'])}; "
-        f"plan {s['plan_time_us']['mean']:.1f} µs, lookup {b['plan_time_us']['mean']:.1f} µs"
+        + (
+            f"validated baseline ({v['validated']} of {v['of']} grasps) robust "
+            f"{pct(v.get('robust_success_rate'))}; "
+            if v
+            else ""
+        )
+        + f"plan {s['plan_time_us']['mean']:.1f} µs, lookup {b['plan_time_us']['mean']:.1f} µs"
         + (f" -> {args.out}" if args.out is not None else "")
     )

@@ -2,7 +2,8 @@
 
 Modules: :mod:`~graspgmm.evaluation.queries` (queries and object-pose noise),
 :mod:`~graspgmm.evaluation.baseline`, :mod:`~graspgmm.evaluation.closeness` (hand motion,
-continuity, variety), :mod:`~graspgmm.evaluation.evaluate`,
+continuity, variety), :mod:`~graspgmm.evaluation.validation` (the validated baseline),
+:mod:`~graspgmm.evaluation.evaluate`,
 :mod:`~graspgmm.evaluation.stats` and :mod:`~graspgmm.evaluation.report`. The grasps are judged
 by :mod:`graspgmm.sim.judge`, the same judge generation uses.
 

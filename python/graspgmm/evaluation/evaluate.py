@@ -37,6 +37,7 @@ from graspgmm.evaluation.queries import (
     sample_queries,
 )
 from graspgmm.evaluation.stats import mean_rate, rate_interval_of, timing_stats
+from graspgmm.evaluation.validation import validated_baseline_summary
 from graspgmm.outputs import sha256_file
 from graspgmm.scenario import DEFAULT_LIFT_MASS, DEFAULT_MAX_PENETRATION, ExecutorSpec
 from graspgmm.sim.judge import (
@@ -311,6 +312,7 @@ def evaluate(
     check_geometry: bool = True,
     max_attempts: int = 4,
     backoff_steps: int = 0,
+    validated_baseline: bool = False,
 ) -> dict:
     """Evaluate a grasp model against the nearest-training-grasp baseline.
 
@@ -344,6 +346,11 @@ def evaluate(
     max_attempts, backoff_steps : int
         The fallback's tries per query and back-off repairs per try (see
         :class:`graspgmm.Planner`).
+    validated_baseline : bool
+        Also judge the nearest *validated* training grasp
+        (:func:`~graspgmm.evaluation.validation.validate_grasps`: replay, lift test and
+        object noise per training grasp, about 4 + 20 executions each), in
+        ``summary["validated_baseline"]``.
 
     Returns
     -------
@@ -522,6 +529,11 @@ def evaluate(
             "workers": workers,
         },
     }
+    if validated_baseline:
+        summary["validated_baseline"] = validated_baseline_summary(
+            model, ds, spec, ex, q_poses, nb_poses, noise, n_lift, workers, progress,
+            noise_pos=noise_pos, noise_rot_deg=noise_rot_deg,
+        )  # fmt: skip
     if pkey in PAPER_TABLE_I:
         t = PAPER_TABLE_I[pkey]
         summary["paper"] = {

@@ -164,6 +164,7 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
         f"{b['hand_motion']['position_median_m'] * 100:.1f}, "
         f"{b['hand_motion']['angle_median_deg']:.0f} |",
         *_closeness_lines(s, b),
+        *_validated_lines(s),
         "",
         f"Queries projected by the planner: {pct(s['projected_rate'])}. The baseline picked "
         f"{b['distinct_grasps']} distinct training grasps. "
@@ -214,6 +215,40 @@ def _closeness_lines(s: dict, b: dict) -> list[str]:
         f"{tol['angle_tolerance_deg']:g}°) | {tol['distinct_grasps']} | "
         f"{b['variety']['distinct_grasps']} |",
     ]
+
+
+def _validated_lines(s: dict) -> list[str]:
+    """The nearest validated training grasp, below the planner-baseline table."""
+    v = s.get("validated_baseline")
+    if not v:
+        return []
+    lines = [
+        "",
+        f"Nearest validated training grasp: {v['validated']} of {v['of']} training grasps "
+        f"pass replay, the lift test and {v['draws']} object-noise draws "
+        f"({pct(v['validated_rate'])}).",
+    ]
+    if not v["validated"]:
+        return lines
+    c, m = v["continuity"], v["hand_motion"]
+    lines += [
+        "",
+        "| nearest validated grasp | |",
+        "|---|---|",
+        f"| success / robust success | {pct(v['success_rate'])} / "
+        f"{pct(v['robust_success_rate'])} |",
+        f"| lift | {pct(v['lift_rate'])}{_ci(v.get('lift_rate_ci95'))} |",
+        f"| median hand motion (cm, deg; normalized) | {m['position_median_m'] * 100:.1f}, "
+        f"{m['angle_median_deg']:.0f}; {m['normalized_median']:.2f} |",
+        f"| grasp jump (median / p95) | {c['position_median_m'] * 100:.1f} / "
+        f"{c['position_p95_m'] * 100:.1f} cm, {c['angle_median_deg']:.0f}° / "
+        f"{c['angle_p95_deg']:.0f}° |",
+        f"| stored grasp switched | {pct(c['switch_rate'])} |",
+        f"| distinct grasps | {v['variety']['distinct_grasps']} |",
+        f"| lookup in the core, median (µs) | {v['plan_time_core_us']['p50']:.2f} |",
+        f"| memory (bytes) | {v['memory_bytes']} |",
+    ]
+    return lines
 
 
 def _render(result: dict, path: Path, count: int) -> Path:
