@@ -424,3 +424,36 @@ def test_the_lift_pruning_settings_are_fit_inputs(tmp_path, monkeypatch):
         assert getattr(cli.build_parser().parse_args(["table"]), flag[2:].replace("-", "_")) is None
         with pytest.raises(SystemExit):
             cli.build_parser().parse_args(["table", flag, bad])
+
+
+def test_the_validated_baseline_gets_its_table_and_keeps_old_manifests_valid(tmp_path):
+    from graspgmm.pipeline import EvalSettings
+
+    off, on = EvalSettings(), EvalSettings(validated_baseline=True)
+    assert "validated_baseline" not in off.inputs()  # manifests written before stay up to date
+    assert on.inputs() == {**off.inputs(), "validated_baseline": True}
+    opts = _opts(tmp_path)
+    opts.validated_baseline = True
+    plain, checked = opts.evaluations()
+    assert (plain.validated_baseline, checked.validated_baseline) == (False, True)
+    assert "--validated-baseline" in table.command_line(table.resolve_rows("pr2_shoe"), opts)
+
+    (row,) = table.resolve_rows("pr2_shoe")
+    motion = {"position_median_m": 0.2, "angle_median_deg": 40.0}
+    jump = {"position_median_m": 0.01, "position_p95_m": 0.05, "switch_rate": 0.1}
+    v = {
+        "validated": 120, "success_rate": 1.0, "robust_success_rate": 0.9, "lift_rate": 0.97,
+        "plan_time_core_us": {"p50": 0.8}, "hand_motion": motion, "continuity": jump,
+        "variety": {"distinct_grasps": 42},
+    }  # fmt: skip
+    res = table.RowResult(row, summary={"training_size": 250}, checked={"validated_baseline": v})
+    tables = _md_tables(table.render_tables([res], opts))
+    head, _, cells = tables[-1]
+    assert head == list(table.MD_VALIDATED_COLUMNS)
+    assert cells == [
+        "pr2_shoe", "120 of 250", "100.0% / 90.0%", "97.0%", "20.0 / 40", "1.0 / 5.0", "42",
+        "0.80",
+    ]  # fmt: skip
+    # Without the option no such table is written.
+    plain_res = table.RowResult(row, summary={"training_size": 250}, checked={})
+    assert len(_md_tables(table.render_tables([plain_res], opts))) == 2

@@ -344,6 +344,9 @@ class EvalSettings:
     core_batch : bool
         Also time one ``plan_batch`` call (``core_batch_plan_us`` in the summary).
     workers : int
+    validated_baseline : bool
+        Also judge the nearest validated training grasp (``validated_baseline`` in the
+        summary; about 24 executions per training grasp).
     """
 
     queries: int = 3000
@@ -353,6 +356,7 @@ class EvalSettings:
     check_geometry: bool = False
     core_batch: bool = True
     workers: int = 1
+    validated_baseline: bool = False
 
     @property
     def step(self) -> str:
@@ -367,6 +371,8 @@ class EvalSettings:
             "sigma": self.sigma,
             "lift_queries": min(self.lift_queries, self.queries),
             "check_geometry": self.check_geometry,
+            # Only when on: a manifest written before this option stays up to date.
+            **({"validated_baseline": True} if self.validated_baseline else {}),
         }
 
 
@@ -588,6 +594,7 @@ def evaluate(model: Path, data: Path, out: Path, settings: EvalSettings) -> dict
         progress=False,
         lift_queries=min(settings.lift_queries, settings.queries),
         check_geometry=settings.check_geometry,
+        validated_baseline=settings.validated_baseline,
     )
     summary = json_clean(res["summary"])
     if settings.core_batch:

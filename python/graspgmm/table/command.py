@@ -213,6 +213,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"lift-tested queries per evaluation (default {DEFAULT_LIFT_QUERIES}; "
         "≈ 0.5 s each per method)",
     )
+    p.add_argument(
+        "--validated-baseline",
+        action="store_true",
+        help="the checked evaluation also judges the nearest validated training grasp "
+        "(graspgmm evaluate --validated-baseline; about 24 executions per training grasp)",
+    )
     add_workers(p, "worker processes for every step")
     p.add_argument(
         "--graspit-dir",
@@ -292,6 +298,7 @@ def options_from_args(args: argparse.Namespace) -> TableOptions:
         seed=args.seed,
         sigma=args.sigma,
         lift_queries=args.lift_queries,
+        validated_baseline=args.validated_baseline,
         workers=args.workers,
         graspit_dir=args.graspit_dir,
         progress=not args.no_progress,

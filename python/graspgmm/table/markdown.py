@@ -25,6 +25,7 @@ __all__ = [
     "MD_CLOSENESS_COLUMNS",
     "MD_COLUMNS",
     "MD_EXTRA_COLUMNS",
+    "MD_VALIDATED_COLUMNS",
     "README_BEGIN",
     "README_END",
     "TABLE_I_PAGE",
@@ -220,6 +221,42 @@ def _closeness_rows(recs: list[dict]) -> list[list[str]]:
     ]
 
 
+#: Columns of the fourth Markdown table: the nearest validated training grasp.
+MD_VALIDATED_COLUMNS = (
+    "row",
+    "validated training grasps",
+    "success / robust success",
+    "lift rate",
+    "hand motion, median cm / °",
+    "grasp jump, median / p95 cm",
+    "distinct grasps",
+    "lookup µs, core median",
+)
+
+
+def _validated_rows(recs: list[dict]) -> list[list[str]]:
+    return [
+        [
+            rec["row"],
+            f"{rec['validated_count']} of {rec['training_size']}",
+            f"{_pct(rec['validated_success'])} / {_pct(rec['validated_robust_success'])}",
+            _pct(rec["validated_lift_rate"]),
+            "–"
+            if rec["validated_hand_motion_m"] is None
+            else f"{100 * rec['validated_hand_motion_m']:.1f} / "
+            f"{rec['validated_hand_motion_deg']:.0f}",
+            "–"
+            if rec["validated_jump_median_m"] is None
+            else f"{100 * rec['validated_jump_median_m']:.1f} / "
+            f"{100 * rec['validated_jump_p95_m']:.1f}",
+            _num(rec["validated_distinct_grasps"], "d"),
+            _num(rec["validated_lookup_us"], ".2f"),
+        ]
+        for rec in recs
+        if rec["validated_count"] is not None
+    ]
+
+
 def _settings(results: Sequence[RowResult], opts: TableOptions) -> str:
     comp = (
         f"K by grasp success on {opts.success_queries} queries per K (seed "
@@ -257,6 +294,15 @@ def render_tables(results: Sequence[RowResult], opts: TableOptions) -> str:
             "nearest training grasp in brackets; distinct: clusters at 5 mm and 5°):",
             "",
             *_table(MD_CLOSENESS_COLUMNS, closeness),
+        ]
+    validated = _validated_rows(recs)
+    if validated:
+        lines += [
+            "",
+            "The nearest validated training grasp (replayed, lift-tested and perturbed three "
+            "times before it is stored; judged on the checked evaluation's queries):",
+            "",
+            *_table(MD_VALIDATED_COLUMNS, validated),
         ]
     notes = [f"`{r.row.name}`: {r.note}" for r in results if r.note]
     est = [
@@ -321,6 +367,8 @@ def command_line(rows: Sequence[Row], opts: TableOptions) -> str:
             args.append(f"{flag} {value:g}" if isinstance(value, float) else f"{flag} {value}")
     if tuple(opts.k_range) != tuple(defaults.k_range):
         args.append(f"--k-range {opts.k_range[0]}:{opts.k_range[1]}")
+    if opts.validated_baseline:
+        args.append("--validated-baseline")
     args.append(f"--workers {opts.workers}")
     return " ".join(args)
 

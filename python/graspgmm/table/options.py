@@ -70,6 +70,8 @@ class TableOptions:
         chosen K and carried by the model, else 1.
     lift_queries : int
         Queries run through the lift test in each evaluation.
+    validated_baseline : bool
+        The checked evaluation also judges the nearest validated training grasp.
     workers : int
     graspit_dir : Path or None
     progress : bool
@@ -97,6 +99,7 @@ class TableOptions:
     seed: int = 0
     sigma: float | None = None
     lift_queries: int = DEFAULT_LIFT_QUERIES
+    validated_baseline: bool = False
     workers: int = 1
     graspit_dir: Path | None = None
     progress: bool = True
@@ -175,6 +178,7 @@ class TableOptions:
                 lift_queries=self.lift_queries,
                 check_geometry=check,
                 workers=self.workers,
+                validated_baseline=self.validated_baseline and check,
             )
             for check in (False, True)
         ]

@@ -44,6 +44,18 @@ def _closeness(s: dict, suffix: str, prefix: str = "") -> dict:
     }
 
 
+def _validated(v: dict) -> dict:
+    """The nearest validated training grasp's figures (all None when not measured)."""
+    return {
+        "validated_count": v.get("validated"),
+        "validated_success": v.get("success_rate"),
+        "validated_robust_success": v.get("robust_success_rate"),
+        "validated_lift_rate": v.get("lift_rate"),
+        "validated_lookup_us": (v.get("plan_time_core_us") or {}).get("p50"),
+        **_closeness(v, "", "validated_"),
+    }
+
+
 def table_records(results: Sequence[RowResult]) -> list[dict]:
     """One flat record per row (the CSV's columns, the JSON's objects)."""
     from graspgmm.evaluation.evaluate import PAPER_TABLE_I
@@ -93,6 +105,7 @@ def table_records(results: Sequence[RowResult]) -> list[dict]:
             "queries": s.get("queries"),
             **_closeness(c, "_checked"),
             **_closeness(c.get("baseline") or {}, "", "baseline_"),
+            **_validated(c.get("validated_baseline") or {}),
             "seconds_generate": r.seconds("generate"),
             "seconds_fit": r.seconds("fit"),
             "seconds_evaluate": r.seconds("evaluate"),
