@@ -4,7 +4,8 @@
 //! thread pool, into a caller-owned [`GraspBatch`]. Every row is planned by
 //! [`Planner::plan`], in work items of [`BATCH_CHUNK`] consecutive rows, each with a fresh
 //! [`Workspace`]: the answer for a row is the one a single call gives, whatever the number of
-//! threads. [`time_plans`] times single calls on the calling thread.
+//! threads. [`time_plans`] times single calls on the calling thread; [`lookup_batch`] and
+//! [`time_lookups`] do the same for the nearest-grasp lookup.
 //!
 //! ```
 //! use gmm_core::batch::{plan_batch, GraspBatch};
@@ -27,6 +28,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::error::{BatchError, QueryError};
+use crate::nearest::{NearestGrasp, NearestGrasps};
 use crate::planner::{Grasp, Planner, QueryPlan, Workspace};
 
 /// Rows per parallel work item of [`plan_batch`]: large enough to amortize a workspace, small
@@ -326,6 +328,53 @@ pub fn time_plans(
             let t = Instant::now();
             let g = planner
                 .plan(hand, object, &mut ws)
+                .map_err(|error| BatchError::Row { row: i, error })?;
+            let ns = t.elapsed().as_nanos();
+            std::hint::black_box(g);
+            Ok(u64::try_from(ns).unwrap_or(u64::MAX))
+        })
+        .collect()
+}
+
+/// The nearest stored grasp of every row of `hand_poses` (row-major `(N, 7)`) against
+/// `object_poses` (one pose, or one per row), into `out` (cleared first; its buffer is kept),
+/// on the calling thread: [`NearestGrasps::lookup`] per row.
+///
+/// Errors: [`BatchError::HandPoses`] or [`BatchError::ObjectPoses`] for the slices' lengths;
+/// [`BatchError::Row`] for the first row the lookup refuses.
+pub fn lookup_batch(
+    set: &NearestGrasps,
+    hand_poses: &[f64],
+    object_poses: &[f64],
+    out: &mut Vec<NearestGrasp>,
+) -> Result<(), BatchError> {
+    let poses = Poses::new(hand_poses, object_poses)?;
+    out.clear();
+    out.reserve(poses.n);
+    for i in 0..poses.n {
+        let (hand, object) = poses.row(i);
+        out.push(
+            set.lookup(hand, object)
+                .map_err(|error| BatchError::Row { row: i, error })?,
+        );
+    }
+    Ok(())
+}
+
+/// Times [`NearestGrasps::lookup`] on each row, one call at a time on the calling thread:
+/// nanoseconds per call. Errors as [`lookup_batch`].
+pub fn time_lookups(
+    set: &NearestGrasps,
+    hand_poses: &[f64],
+    object_poses: &[f64],
+) -> Result<Vec<u64>, BatchError> {
+    let poses = Poses::new(hand_poses, object_poses)?;
+    (0..poses.n)
+        .map(|i| {
+            let (hand, object) = poses.row(i);
+            let t = Instant::now();
+            let g = set
+                .lookup(hand, object)
                 .map_err(|error| BatchError::Row { row: i, error })?;
             let ns = t.elapsed().as_nanos();
             std::hint::black_box(g);

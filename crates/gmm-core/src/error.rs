@@ -298,8 +298,9 @@ pub enum BatchError {
     /// The planner cannot plan poses at all ([`QueryError::NoOrientationEncoding`]).
     #[error(transparent)]
     Query(#[from] QueryError),
-    /// Row `row` was refused by [`Planner::plan`](crate::Planner::plan): the first failing row,
-    /// the lowest index when several fail.
+    /// Row `row` was refused by [`Planner::plan`](crate::Planner::plan) (or
+    /// [`NearestGrasps::lookup`](crate::NearestGrasps::lookup)): the first failing row, the
+    /// lowest index when several fail.
     #[error("row {row}: {error}")]
     Row {
         /// Index of the row.

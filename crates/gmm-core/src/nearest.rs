@@ -325,6 +325,32 @@ mod tests {
     }
 
     #[test]
+    fn a_batch_is_its_rows_looked_up_one_by_one() {
+        use crate::batch::{lookup_batch, time_lookups};
+        use crate::BatchError;
+
+        let (model, poses, joints) = grasps(19, 9);
+        let set = NearestGrasps::new(&model, &poses, &joints).unwrap();
+        let queries = synthetic::random_hand_poses(12, 0.3, 10).concat();
+        let objects = synthetic::random_hand_poses(12, 0.1, 11).concat();
+        let mut out = Vec::new();
+        lookup_batch(&set, &queries, &objects, &mut out).unwrap();
+        for (i, near) in out.iter().enumerate() {
+            let one = set
+                .lookup(&queries[7 * i..7 * i + 7], &objects[7 * i..7 * i + 7])
+                .unwrap();
+            assert_eq!(*near, one);
+        }
+        assert_eq!(time_lookups(&set, &queries, &objects[..7]).unwrap().len(), 12);
+        let bad = lookup_batch(&set, &queries[..8], &objects, &mut out);
+        assert!(matches!(bad, Err(BatchError::HandPoses { found: 8 })));
+        let mut broken = queries.clone();
+        broken[7 * 5 + 6] = 3.0; // row 5: not a unit quaternion
+        let bad = time_lookups(&set, &broken, &objects[..7]);
+        assert!(matches!(bad, Err(BatchError::Row { row: 5, .. })));
+    }
+
+    #[test]
     fn bad_sets_and_queries_are_errors() {
         let (model, poses, joints) = grasps(4, 7);
         let empty = NearestGrasps::new(&model, &[], &[]);

@@ -1,11 +1,11 @@
 //! `NearestGrasps`: the core's nearest stored grasp lookup (`gmm_core::nearest`).
 
-use gmm_core::NearestGrasps;
+use gmm_core::{batch, NearestGrasps};
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 
 use crate::convert::{shape_str, to_f64};
-use crate::errors::{bad_argument, bad_model_argument, model_error, query_error};
+use crate::errors::{bad_argument, bad_model_argument, batch_error, model_error, query_error};
 use crate::model::PyGmmModel;
 use crate::planner::batch_poses;
 
@@ -95,25 +95,10 @@ impl PyNearestGrasps {
         object_pose: &Bound<'py, PyAny>,
     ) -> PyResult<LookupBatch<'py>> {
         let (hands, objects) = batch_poses(hand_poses, object_pose)?;
-        let n = hands.len() / 7;
-        let per_row = objects.len() > 7;
         let inner = &self.inner;
-        let found = py.detach(|| {
-            let mut out = Vec::with_capacity(n);
-            for i in 0..n {
-                let o = if per_row {
-                    &objects[7 * i..7 * i + 7]
-                } else {
-                    &objects[..]
-                };
-                match inner.lookup(&hands[7 * i..7 * i + 7], o) {
-                    Ok(near) => out.push(near),
-                    Err(e) => return Err((i, e)),
-                }
-            }
-            Ok(out)
-        });
-        let found = found.map_err(|(i, e)| bad_argument(format!("row {i}: {e}")))?;
+        let mut found = Vec::new();
+        py.detach(|| batch::lookup_batch(inner, &hands, &objects, &mut found))
+            .map_err(batch_error)?;
         let idx: Vec<i64> = found.iter().map(|g| g.index as i64).collect();
         let dist: Vec<f64> = found.iter().map(|g| g.distance).collect();
         let poses: Vec<Vec<f64>> = found.iter().map(|g| g.hand_pose.to_vec()).collect();
@@ -134,26 +119,14 @@ impl PyNearestGrasps {
         object_pose: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
         let (hands, objects) = batch_poses(hand_poses, object_pose)?;
-        let n = hands.len() / 7;
-        let per_row = objects.len() > 7;
         let inner = &self.inner;
-        let ns = py.detach(|| {
-            let mut ns = Vec::with_capacity(n);
-            for i in 0..n {
-                let o = if per_row {
-                    &objects[7 * i..7 * i + 7]
-                } else {
-                    &objects[..]
-                };
-                let t = std::time::Instant::now();
-                let r = std::hint::black_box(inner.lookup(&hands[7 * i..7 * i + 7], o));
-                let dt = t.elapsed().as_nanos();
-                r.map_err(|e| (i, e))?;
-                ns.push(i64::try_from(dt).unwrap_or(i64::MAX));
-            }
-            Ok::<_, (usize, gmm_core::QueryError)>(ns)
-        });
-        let ns = ns.map_err(|(i, e)| bad_argument(format!("row {i}: {e}")))?;
+        let ns = py
+            .detach(|| batch::time_lookups(inner, &hands, &objects))
+            .map_err(batch_error)?;
+        let ns = ns
+            .into_iter()
+            .map(|v| i64::try_from(v).unwrap_or(i64::MAX))
+            .collect();
         Ok(PyArray1::from_vec(py, ns))
     }
 }

@@ -28,6 +28,7 @@ __all__ = [
     "CONTINUITY_STEP_M",
     "VARIETY_TOLERANCE_DEG",
     "VARIETY_TOLERANCE_M",
+    "closeness_summary",
     "continuity",
     "distinct_grasps",
     "grasp_clusters",
@@ -156,3 +157,32 @@ def distinct_grasps(
     """The number of distinct grasps among palm poses (N, 7): the clusters of
     :func:`grasp_clusters`."""
     return len(np.unique(grasp_clusters(poses, tol_m, tol_deg)))
+
+
+def closeness_summary(features, queries, grasps, neighbour_grasps, choice, neighbour_choice):
+    """A method's ``hand_motion``, ``continuity`` and ``variety`` fields of an evaluation
+    summary.
+
+    Parameters
+    ----------
+    features : callable
+        Normalized query features of poses (:func:`normalized_motion`).
+    queries, grasps, neighbour_grasps : ndarray, shape (N, 7)
+        The queries, the grasps returned for them and for their neighbours.
+    choice, neighbour_choice : array_like, shape (N,)
+        The component or stored grasp behind each (:func:`continuity`).
+    """
+    dp, da = hand_motion(queries, grasps)
+    return {
+        "hand_motion": {
+            "position_median_m": float(np.median(dp)),
+            "angle_median_deg": float(np.median(da)),
+            "normalized_median": float(np.median(normalized_motion(features, queries, grasps))),
+        },
+        "continuity": continuity(grasps, neighbour_grasps, choice, neighbour_choice),
+        "variety": {
+            "distinct_grasps": distinct_grasps(grasps),
+            "position_tolerance_m": VARIETY_TOLERANCE_M,
+            "angle_tolerance_deg": VARIETY_TOLERANCE_DEG,
+        },
+    }

@@ -19,12 +19,8 @@ from graspgmm.evaluation.baseline import NearestGraspBaseline, model_nbytes
 from graspgmm.evaluation.closeness import (
     CONTINUITY_STEP_DEG,
     CONTINUITY_STEP_M,
-    VARIETY_TOLERANCE_DEG,
-    VARIETY_TOLERANCE_M,
-    continuity,
-    distinct_grasps,
+    closeness_summary,
     neighbour_queries,
-    normalized_motion,
 )
 from graspgmm.evaluation.queries import (
     DEFAULT_MAX_DISTANCE,
@@ -470,19 +466,9 @@ def evaluate(
         "robust_success_rate": rate(success(plan_rob)),
         "robust_force_closure_rate": rate(plan_rob[:, col["force_closure"]] > 0),
         "robust_collision_free_rate": rate(plan_rob[:, col["collision_free"]] > 0),
-        "hand_motion": {
-            "position_median_m": float(np.median(mv_p)),
-            "angle_median_deg": float(np.median(mv_a)),
-            "normalized_median": float(
-                np.median(normalized_motion(base.features, q_poses, p_pose))
-            ),
-        },
-        "continuity": continuity(p_pose, nb_pose, batch.component, nb_batch.component),
-        "variety": {
-            "distinct_grasps": distinct_grasps(p_pose),
-            "position_tolerance_m": VARIETY_TOLERANCE_M,
-            "angle_tolerance_deg": VARIETY_TOLERANCE_DEG,
-        },
+        **closeness_summary(
+            base.features, q_poses, p_pose, nb_pose, batch.component, nb_batch.component
+        ),
         "continuity_step": {"position_m": CONTINUITY_STEP_M, "angle_deg": CONTINUITY_STEP_DEG},
         "memory_bytes": model_nbytes(model),
         "noise": {"position_sigma_m": float(noise_pos), "rotation_sigma_deg": float(noise_rot_deg)},
@@ -504,19 +490,9 @@ def evaluate(
             "lift_rate_ci95": rate_interval_of(base_nom[:n_lift, col["lift"]] > 0),
             "plan_time_us": timing_stats(look_ns),
             "plan_time_core_us": timing_stats(look_core_ns),
-            "hand_motion": {
-                "position_median_m": float(np.median(bm_p)),
-                "angle_median_deg": float(np.median(bm_a)),
-                "normalized_median": float(
-                    np.median(normalized_motion(base.features, q_poses, ds.hand_pose[b_idx]))
-                ),
-            },
-            "continuity": continuity(ds.hand_pose[b_idx], ds.hand_pose[nb_idx], b_idx, nb_idx),
-            "variety": {
-                "distinct_grasps": distinct_grasps(ds.hand_pose[b_idx]),
-                "position_tolerance_m": VARIETY_TOLERANCE_M,
-                "angle_tolerance_deg": VARIETY_TOLERANCE_DEG,
-            },
+            **closeness_summary(
+                base.features, q_poses, ds.hand_pose[b_idx], ds.hand_pose[nb_idx], b_idx, nb_idx
+            ),
             "memory_bytes": int(base.nbytes),
             "distinct_grasps": len(uniq),
         },

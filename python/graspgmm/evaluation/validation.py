@@ -14,13 +14,9 @@ import numpy as np
 from graspgmm.errors import EvaluationError
 from graspgmm.evaluation.baseline import NearestGraspBaseline
 from graspgmm.evaluation.closeness import (
-    VARIETY_TOLERANCE_DEG,
-    VARIETY_TOLERANCE_M,
-    continuity,
-    distinct_grasps,
-    normalized_motion,
+    closeness_summary,
 )
-from graspgmm.evaluation.queries import hand_motion, object_noise, perturb_hand_poses
+from graspgmm.evaluation.queries import object_noise, perturb_hand_poses
 from graspgmm.evaluation.stats import mean_rate, rate_interval_of, timing_stats
 from graspgmm.sim.judge import EXEC_COLUMNS, execute_all, passes_criteria
 
@@ -135,7 +131,6 @@ def validated_baseline_summary(
     )  # fmt: skip
     look_ns = np.asarray(base.time_lookups(q_poses), dtype=float)
     held = val["lift"][idx[:n_lift]]
-    motion_p, motion_a = hand_motion(q_poses, ds.hand_pose[idx])
     return {
         **head,
         "success_rate": mean_rate(val["success"][idx]),
@@ -143,18 +138,8 @@ def validated_baseline_summary(
         "lift_rate": mean_rate(held) if n_lift else None,
         "lift_rate_ci95": rate_interval_of(held),
         "plan_time_core_us": timing_stats(look_ns),
-        "hand_motion": {
-            "position_median_m": float(np.median(motion_p)),
-            "angle_median_deg": float(np.median(motion_a)),
-            "normalized_median": float(
-                np.median(normalized_motion(base.features, q_poses, ds.hand_pose[idx]))
-            ),
-        },
-        "continuity": continuity(ds.hand_pose[idx], ds.hand_pose[nb_idx], idx, nb_idx),
-        "variety": {
-            "distinct_grasps": distinct_grasps(ds.hand_pose[idx]),
-            "position_tolerance_m": VARIETY_TOLERANCE_M,
-            "angle_tolerance_deg": VARIETY_TOLERANCE_DEG,
-        },
+        **closeness_summary(
+            base.features, q_poses, ds.hand_pose[idx], ds.hand_pose[nb_idx], idx, nb_idx
+        ),
         "memory_bytes": int(base.nbytes),
     }
