@@ -263,6 +263,7 @@ def test_a_run_without_table_i_rows_writes_the_other_hands_page(tmp_path):
     page = table.render_page(results, _opts(tmp_path))
     assert page.startswith("# Results: Hands beyond the paper\n")
     assert "## Hands beyond the paper\n" in page and "## Against the paper" not in page
+    assert "No row is in the paper." in page and "Our value first" not in page
     assert "{" not in page.replace("{title}", "")  # every field filled
     readme = table.render_readme(results, _opts(tmp_path))
     assert "[docs/results-hands.md](docs/results-hands.md)" in readme

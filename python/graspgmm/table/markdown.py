@@ -277,8 +277,9 @@ def _settings(results: Sequence[RowResult], opts: TableOptions) -> str:
 def render_tables(results: Sequence[RowResult], opts: TableOptions) -> str:
     """The paper's columns, the columns beyond the paper, and the notes of the run."""
     recs = table_records(results)
+    paper = any(rec["paper_success"] is not None for rec in recs)
     lines = [
-        "Our value first, the paper's in brackets.",
+        "Our value first, the paper's in brackets." if paper else "No row is in the paper.",
         "",
         *_table(MD_COLUMNS, _main_rows(recs)),
         "",
