@@ -179,6 +179,7 @@ class Planner:
         model: GmmModel,
         sigma: SupportsFloat | None = None,
         *,
+        trust_radii: bool | None = None,
         check_geometry: bool = True,
         max_attempts: SupportsIndex = 4,
         max_penetration: SupportsFloat = 5e-4,
@@ -192,6 +193,7 @@ class Planner:
         path: str | PathLike[str],
         sigma: SupportsFloat | None = None,
         *,
+        trust_radii: bool | None = None,
         check_geometry: bool = True,
         max_attempts: SupportsIndex = 4,
         max_penetration: SupportsFloat = 5e-4,
@@ -227,6 +229,10 @@ class Planner:
     def model(self) -> GmmModel: ...
     @property
     def sigma(self) -> float: ...
+    @property
+    def trust_radii(self) -> bool: ...
+    @property
+    def radii(self) -> NDArray[np.float64]: ...
     @property
     def n_query(self) -> int: ...
     @property

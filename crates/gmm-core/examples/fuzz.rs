@@ -280,6 +280,7 @@ fn config_once(fx: &Fixtures, rng: &mut SplitMix64) -> Outcome {
     };
     let config = PlannerConfig {
         sigma: pick(rng, 1.0),
+        trust_radii: rng.next_u64() & 1 == 0,
         check_geometry: rng.next_u64() & 1 == 0,
         max_attempts: (rng.next_u64() % 20) as usize,
         max_penetration: pick(rng, 5e-4),

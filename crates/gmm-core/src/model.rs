@@ -56,6 +56,12 @@ pub struct Metadata {
     /// paper's σ = 1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub planner_sigma: Option<f64>,
+    /// Per-component trust radii σ_k (one per component, positive): the largest Mahalanobis
+    /// radius at which component `k`'s grasps were validated (`graspgmm fit --trust-samples`).
+    /// A [`Planner`](crate::Planner) with [`PlannerConfig::trust_radii`](crate::PlannerConfig::trust_radii)
+    /// projects onto them in place of one σ. `None`: every component uses the planner's σ.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub component_sigma: Option<Vec<f64>>,
     /// Every other key.
     #[serde(flatten)]
     pub extra: Map<String, Value>,
@@ -253,6 +259,24 @@ impl GmmModel {
                 return Err(ModelError::Dims {
                     field: "metadata.planner_sigma".into(),
                     reason: format!("must be a positive number, found {s}"),
+                });
+            }
+        }
+        if let Some(radii) = &metadata.component_sigma {
+            if radii.len() != k {
+                return Err(ModelError::Dims {
+                    field: "metadata.component_sigma".into(),
+                    reason: format!("must have one radius per component ({k}), found {}", radii.len()),
+                });
+            }
+            if let Some((c, r)) = radii
+                .iter()
+                .enumerate()
+                .find(|(_, r)| !(r.is_finite() && **r > 0.0))
+            {
+                return Err(ModelError::Dims {
+                    field: format!("metadata.component_sigma[{c}]"),
+                    reason: format!("must be a positive number, found {r}"),
                 });
             }
         }
@@ -749,6 +773,24 @@ mod tests {
         let bad = v.to_string();
         let e = GmmModel::from_json(&bad).unwrap_err().to_string();
         assert!(e.contains("metadata.planner_sigma"), "{e}");
+    }
+
+    #[test]
+    fn component_sigma_travels_with_the_model_one_positive_radius_per_component() {
+        let mut m = crate::synthetic::random_pose_model(3, OrientationEncoding::Rot6, 1, 5);
+        m.metadata.component_sigma = Some(vec![0.2, 1.0, 0.5]);
+        let back = GmmModel::from_json(&m.to_json()).unwrap();
+        assert_eq!(back.metadata().component_sigma, Some(vec![0.2, 1.0, 0.5]));
+        for (radii, field) in [
+            (Value::from(vec![0.2, 1.0]), "metadata.component_sigma"),
+            (Value::from(vec![0.2, 0.0, 1.0]), "metadata.component_sigma[1]"),
+            (serde_json::json!([0.2, 1.0, -3.0]), "metadata.component_sigma[2]"),
+        ] {
+            let mut v: Value = serde_json::from_str(&m.to_json()).unwrap();
+            v["metadata"]["component_sigma"] = radii;
+            let e = GmmModel::from_json(&v.to_string()).unwrap_err().to_string();
+            assert!(e.contains(&format!("`{field}`")), "{e}");
+        }
     }
 
     #[test]

@@ -93,6 +93,7 @@ fn build(k: usize, dq: usize, dout: usize, encoding: Option<OrientationEncoding>
             object: Some("synthetic".into()),
             training_size: None,
             planner_sigma: None,
+            component_sigma: None,
             extra: Default::default(),
         },
     )

@@ -298,13 +298,15 @@ pub(crate) fn batch_poses(
 }
 
 /// The constructor's keywords as the core's config; without `sigma`, the model's own
-/// ([`PlannerConfig::for_model`]). Integers are range-checked here, so that the message states
+/// ([`PlannerConfig::for_model`]) and its trust radii; `trust_radii=None` means "unless `sigma`
+/// is given". Integers are range-checked here, so that the message states
 /// the whole range whatever was passed; the floats' ranges are checked by
 /// `Planner::with_config`. Raises ConfigError.
 #[allow(clippy::too_many_arguments)]
 fn planner_config(
     model: &gmm_core::GmmModel,
     sigma: Option<FloatArg>,
+    trust_radii: Option<bool>,
     check_geometry: bool,
     max_attempts: IntArg,
     max_penetration: FloatArg,
@@ -315,6 +317,8 @@ fn planner_config(
 ) -> PyResult<PlannerConfig> {
     let base = PlannerConfig::for_model(model);
     Ok(PlannerConfig {
+        // An explicit sigma plans with that one sigma, unless trust radii are asked for too.
+        trust_radii: trust_radii.unwrap_or(sigma.is_none()),
         sigma: match sigma {
             None => base.sigma,
             Some(s) => s.value("sigma", bad_config)?,
@@ -355,7 +359,11 @@ impl PyPlanner {
 impl PyPlanner {
     /// Precomputes a planner for `model`. A query is projected when its Mahalanobis distance to
     /// every component exceeds `sigma`: by default the σ the model was validated with
-    /// (`metadata["planner_sigma"]`), else the paper's 1. When the model carries geometry and
+    /// (`metadata["planner_sigma"]`), else the paper's 1. A model with per-component trust radii
+    /// (`metadata["component_sigma"]`, `graspgmm fit --trust-samples`) is planned with them
+    /// instead: a query is kept when it lies within some component's radius, else projected onto
+    /// the radius of the component of least distance over radius. `trust_radii=None` uses them
+    /// unless `sigma` is given; True or False forces it. When the model carries geometry and
     /// `check_geometry` is true, every plan is checked against the object and, if the placement
     /// penetrates by more than `max_penetration` (m), up to `max_attempts` tries are made on the
     /// next-nearest components, each with up to `backoff_steps` back-off repairs along the
@@ -368,15 +376,16 @@ impl PyPlanner {
     /// finite and non-negative), ModelError when the model cannot be planned with.
     #[new]
     #[pyo3(
-        signature = (model, sigma=None, *, check_geometry=true, max_attempts=IntArg::Value(4), max_penetration=FloatArg::Value(5e-4), clearance_horizon=FloatArg::Value(5e-3), backoff_steps=IntArg::Value(0), backoff_margin=FloatArg::Value(2e-3), max_narrow_phase=IntArg::Value(96)),
+        signature = (model, sigma=None, *, trust_radii=None, check_geometry=true, max_attempts=IntArg::Value(4), max_penetration=FloatArg::Value(5e-4), clearance_horizon=FloatArg::Value(5e-3), backoff_steps=IntArg::Value(0), backoff_margin=FloatArg::Value(2e-3), max_narrow_phase=IntArg::Value(96)),
         // pyo3 cannot render the IntArg/FloatArg defaults itself.
-        text_signature = "(model, sigma=None, *, check_geometry=True, max_attempts=4, max_penetration=0.0005, clearance_horizon=0.005, backoff_steps=0, backoff_margin=0.002, max_narrow_phase=96)"
+        text_signature = "(model, sigma=None, *, trust_radii=None, check_geometry=True, max_attempts=4, max_penetration=0.0005, clearance_horizon=0.005, backoff_steps=0, backoff_margin=0.002, max_narrow_phase=96)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         model: &PyGmmModel,
         sigma: Option<FloatArg>,
+        trust_radii: Option<bool>,
         check_geometry: bool,
         max_attempts: IntArg,
         max_penetration: FloatArg,
@@ -388,6 +397,7 @@ impl PyPlanner {
         let config = planner_config(
             &model.inner,
             sigma,
+            trust_radii,
             check_geometry,
             max_attempts,
             max_penetration,
@@ -403,14 +413,15 @@ impl PyPlanner {
     /// constructor; OSError when the file cannot be read).
     #[staticmethod]
     #[pyo3(
-        signature = (path, sigma=None, *, check_geometry=true, max_attempts=IntArg::Value(4), max_penetration=FloatArg::Value(5e-4), clearance_horizon=FloatArg::Value(5e-3), backoff_steps=IntArg::Value(0), backoff_margin=FloatArg::Value(2e-3), max_narrow_phase=IntArg::Value(96)),
-        text_signature = "(path, sigma=None, *, check_geometry=True, max_attempts=4, max_penetration=0.0005, clearance_horizon=0.005, backoff_steps=0, backoff_margin=0.002, max_narrow_phase=96)"
+        signature = (path, sigma=None, *, trust_radii=None, check_geometry=true, max_attempts=IntArg::Value(4), max_penetration=FloatArg::Value(5e-4), clearance_horizon=FloatArg::Value(5e-3), backoff_steps=IntArg::Value(0), backoff_margin=FloatArg::Value(2e-3), max_narrow_phase=IntArg::Value(96)),
+        text_signature = "(path, sigma=None, *, trust_radii=None, check_geometry=True, max_attempts=4, max_penetration=0.0005, clearance_horizon=0.005, backoff_steps=0, backoff_margin=0.002, max_narrow_phase=96)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn load(
         py: Python<'_>,
         path: std::path::PathBuf,
         sigma: Option<FloatArg>,
+        trust_radii: Option<bool>,
         check_geometry: bool,
         max_attempts: IntArg,
         max_penetration: FloatArg,
@@ -423,6 +434,7 @@ impl PyPlanner {
         let config = planner_config(
             &model,
             sigma,
+            trust_radii,
             check_geometry,
             max_attempts,
             max_penetration,
@@ -440,10 +452,23 @@ impl PyPlanner {
         self.model.clone_ref(py)
     }
 
-    /// The projection threshold.
+    /// The projection threshold (the components' radius when no trust radii are used).
     #[getter]
     fn sigma(&self) -> f64 {
         self.planner.config().sigma
+    }
+
+    /// Whether this planner projects onto the model's per-component trust radii
+    /// (`metadata["component_sigma"]`).
+    #[getter]
+    fn trust_radii(&self) -> bool {
+        self.planner.uses_trust_radii()
+    }
+
+    /// The projection radius of each component, shape (K,): its trust radius, or `sigma`.
+    #[getter]
+    fn radii<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.planner.radii())
     }
 
     /// Number of query dimensions.
@@ -634,6 +659,7 @@ impl PyPlanner {
         py: Python<'_>,
         text: &str,
         sigma: FloatArg,
+        trust_radii: bool,
         check_geometry: bool,
         max_attempts: IntArg,
         max_penetration: FloatArg,
@@ -646,6 +672,7 @@ impl PyPlanner {
         let config = planner_config(
             &model,
             Some(sigma),
+            Some(trust_radii),
             check_geometry,
             max_attempts,
             max_penetration,
@@ -665,7 +692,7 @@ impl PyPlanner {
         py: Python<'py>,
     ) -> PyResult<(
         Bound<'py, PyAny>,
-        (String, f64, bool, usize, f64, f64, usize, f64, usize),
+        (String, f64, bool, bool, usize, f64, f64, usize, f64, usize),
     )> {
         let c = self.planner.config();
         let text = self.model.get().inner.to_json();
@@ -674,6 +701,7 @@ impl PyPlanner {
             (
                 text,
                 c.sigma,
+                c.trust_radii,
                 c.check_geometry,
                 c.max_attempts,
                 c.max_penetration,
@@ -765,11 +793,16 @@ impl PyPlanner {
 
     fn __repr__(&self) -> String {
         format!(
-            "Planner(K={}, query_dims={}, outputs={}, sigma={}, checks_geometry={})",
+            "Planner(K={}, query_dims={}, outputs={}, sigma={}, trust_radii={}, checks_geometry={})",
             self.planner.n_components(),
             self.planner.n_query(),
             self.planner.n_outputs(),
             self.planner.config().sigma,
+            if self.planner.uses_trust_radii() {
+                "True"
+            } else {
+                "False"
+            },
             self.planner.geometry().is_some()
         )
     }

@@ -25,8 +25,14 @@ pub const MAX_QUERY: f64 = 1e6;
 pub struct PlannerConfig {
     /// A query is *valid* (left where it is) when its Mahalanobis distance to some component is at
     /// most `sigma`; otherwise it is projected onto the `sigma`-boundary of the nearest component.
-    /// The paper uses 1.
+    /// The paper uses 1. Unused when [`trust_radii`](Self::trust_radii) applies.
     pub sigma: f64,
+    /// Plan with the model's per-component trust radii
+    /// ([`Metadata::component_sigma`](crate::model::Metadata::component_sigma)) in place of one
+    /// `sigma`, when the model has them: a query is kept when `d_k ≤ σ_k` for some component,
+    /// else projected onto the `σ_b`-boundary of the component `b` of least `d_k / σ_k`, and the
+    /// fallback tries follow that order. No effect on a model without them. Default `true`.
+    pub trust_radii: bool,
     /// Check every planned grasp against the model's hand and object geometry and fall back when
     /// it collides. No effect for a model without geometry. Default `true`.
     pub check_geometry: bool,
@@ -58,6 +64,7 @@ impl Default for PlannerConfig {
     fn default() -> Self {
         Self {
             sigma: 1.0,
+            trust_radii: true,
             check_geometry: true,
             max_attempts: 4,
             max_penetration: 5e-4,

@@ -178,20 +178,27 @@ impl Planner {
 
         // Membership (eq. 6–7) and the nearest component.
         self.mahalanobis_sq_fast::<FMA>(q, d2, resid);
+        // The nearest component by d_k / σ_k: d_k² / σ_k² (rank_scale is 1 for one σ).
         let (mut nearest, mut best) = (0, f64::INFINITY);
-        for (c, &v) in d2.as_flattened()[..self.k].iter().enumerate() {
-            if v < best {
-                best = v;
+        for (c, (&v, &r)) in d2.as_flattened()[..self.k]
+            .iter()
+            .zip(&self.rank_scale)
+            .enumerate()
+        {
+            let key = v * r;
+            if key < best {
+                best = key;
                 nearest = c;
             }
         }
+        let best = d2.as_flattened()[nearest];
         if self.n_order > 0 {
             self.record_order(d2, nearest, q, q0, order, order_d2);
         }
         exp_neg_half::<FMA>(beta, d2);
         let membership = block_sum::<FMA>(beta);
         let distance = best.sqrt();
-        let sigma = self.config.sigma;
+        let sigma = self.radius[nearest];
 
         // Projection (eq. 8–10): on the segment from the component mean to q, at distance sigma.
         let projected = distance > sigma;
@@ -304,11 +311,8 @@ impl Planner {
         let mu = &self.mean_q[c * dq..(c + 1) * dq];
         let distance = d2c.sqrt();
         // Inside the sigma-ball already (only possible when try 1 kept the query): the mean.
-        let ratio = if distance > self.config.sigma {
-            self.config.sigma / distance
-        } else {
-            0.0
-        };
+        let sigma = self.radius[c];
+        let ratio = if distance > sigma { sigma / distance } else { 0.0 };
         for ((qi, &x), &m) in q.iter_mut().zip(q0.iter()).zip(mu) {
             *qi = m + ratio * (x - m);
         }
@@ -350,8 +354,9 @@ impl Planner {
         }
         q0.copy_from_slice(q);
         let mut key = [f64::INFINITY; MAX_ATTEMPTS];
-        for (c, (&v, &penalty)) in d[..self.k].iter().zip(&self.fallback_penalty).enumerate() {
-            let kv = v + penalty;
+        let ranked = d[..self.k].iter().zip(&self.rank_scale);
+        for (c, ((&v, &r), &penalty)) in ranked.zip(&self.fallback_penalty).enumerate() {
+            let kv = v * r + penalty;
             if c == nearest || kv >= key[m - 1] {
                 continue;
             }
@@ -675,6 +680,86 @@ mod tests {
             }
             let min = d.iter().cloned().fold(f64::INFINITY, f64::min);
             prop_assert!(min <= sigma * (1.0 + 1e-9));
+        }
+
+        /// With trust radii a query inside some component's radius is kept; otherwise it lands
+        /// on the radius of the component of least d_k / σ_k, on the segment to its mean.
+        #[test]
+        fn trust_radii_project_onto_each_components_radius(seed in 0u64..1000, scale in 0.5..20.0f64) {
+            let mut rng = SplitMix64::new(seed ^ 0x7157);
+            let radii: Vec<f64> = (0..5).map(|_| 0.1 + 2.9 * rng.uniform()).collect();
+            let p = Planner::new(with_radii(random_plain_model(5, 4, 2, seed), &radii)).unwrap();
+            prop_assert!(p.uses_trust_radii());
+            prop_assert_eq!(p.radii(), &radii[..]);
+            let mut ws = Workspace::new(&p);
+            let q: Vec<f64> = (0..4).map(|_| scale * rng.normal()).collect();
+            let mut d = vec![0.0; 5];
+            p.mahalanobis_all(&q, &mut ws, &mut d).unwrap();
+            let b = (0..5).min_by(|&i, &j| (d[i] / radii[i]).total_cmp(&(d[j] / radii[j]))).unwrap();
+            let plan = p.plan_query(&q, &mut ws).unwrap();
+            let q_star = ws.query_star().to_vec();
+            prop_assert_eq!(plan.nearest_component, b);
+            prop_assert!((plan.mahalanobis - d[b]).abs() < 1e-9 * d[b].max(1.0));
+            prop_assert_eq!(plan.projected, d[b] > radii[b]);
+            let mut d_star = vec![0.0; 5];
+            p.mahalanobis_all(&q_star, &mut ws, &mut d_star).unwrap();
+            if plan.projected {
+                prop_assert!((d_star[b] - radii[b]).abs() < 1e-9 * radii[b].max(1.0));
+            } else {
+                prop_assert_eq!(&q_star, &q);
+            }
+        }
+    }
+
+    /// `model` with `metadata.component_sigma = radii`, through its JSON as a user's file.
+    fn with_radii(model: GmmModel, radii: &[f64]) -> GmmModel {
+        let mut v: serde_json::Value = serde_json::from_str(&model.to_json()).unwrap();
+        v["metadata"]["component_sigma"] = serde_json::json!(radii);
+        GmmModel::from_json(&v.to_string()).unwrap()
+    }
+
+    #[test]
+    fn equal_trust_radii_plan_as_one_sigma_and_can_be_switched_off() {
+        for (seed, enc) in [
+            (3, OrientationEncoding::AxisAngle),
+            (4, OrientationEncoding::Rot6),
+        ] {
+            let model = random_pose_model(7, enc, 2, seed);
+            let one = Planner::with_config(
+                model.clone(),
+                PlannerConfig {
+                    sigma: 0.4,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let radii = with_radii(model, &[0.4; 7]);
+            let trusted = Planner::new(radii.clone()).unwrap();
+            let off = Planner::with_config(
+                with_radii(radii, &[2.0, 0.1, 0.3, 1.0, 0.2, 0.5, 0.7]),
+                PlannerConfig {
+                    sigma: 0.4,
+                    trust_radii: false,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            assert!(!off.uses_trust_radii() && off.radii() == [0.4; 7]);
+            let (mut w1, mut w2, mut w3) = (
+                Workspace::new(&one),
+                Workspace::new(&trusted),
+                Workspace::new(&off),
+            );
+            let mut rng = SplitMix64::new(seed);
+            for _ in 0..200 {
+                let q: Vec<f64> = (0..one.n_query()).map(|_| 3.0 * rng.normal()).collect();
+                let a = one.plan_query(&q, &mut w1).unwrap();
+                for (p, w) in [(&trusted, &mut w2), (&off, &mut w3)] {
+                    assert_eq!(p.plan_query(&q, w).unwrap(), a);
+                    assert_eq!(w.query_star(), w1.query_star());
+                    assert_eq!(w.joints(), w1.joints());
+                }
+            }
         }
     }
 }

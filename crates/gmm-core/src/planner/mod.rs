@@ -42,9 +42,10 @@ const fn tri(n: usize) -> usize {
 /// What a query plan reports besides the joints (which stay in the [`Workspace`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct QueryPlan {
-    /// Whether the query was moved onto a component's `sigma`-boundary.
+    /// Whether the query was moved onto a component's boundary (`sigma`, or its trust radius).
     pub projected: bool,
-    /// Index of the component nearest to the query in Mahalanobis distance.
+    /// Index of the component nearest to the query in Mahalanobis distance (with trust radii:
+    /// in Mahalanobis distance over the component's radius, `d_k / σ_k`).
     pub nearest_component: usize,
     /// Mahalanobis distance from the (unprojected) query to that component, normalized space.
     pub mahalanobis: f64,
@@ -115,6 +116,12 @@ pub struct Planner {
     /// whose own mean placement collides (a mean that averages grasps from two sides of the
     /// object lies inside it), 0 otherwise.
     fallback_penalty: Vec<f64>,
+    /// The projection radius `σ_k` of each component: the model's trust radii when the config
+    /// uses them, else `sigma` for all.
+    radius: Vec<f64>,
+    /// `1 / σ_k²`, the factor that ranks components by `d_k / σ_k`; exactly 1 for one global
+    /// `sigma`, so that the ranking is then the paper's `d_k`, bit for bit.
+    rank_scale: Vec<f64>,
 }
 
 /// A caller's isometry: finite, positions within [`MAX_POSITION`].
@@ -269,6 +276,10 @@ impl Planner {
         let q_scale = qd.iter().map(|&i| norm.scale[i]).collect();
         let o_shift = od.iter().map(|&i| norm.mean[i]).collect();
         let o_scale = od.iter().map(|&i| norm.scale[i]).collect();
+        let (radius, rank_scale) = match &model.metadata().component_sigma {
+            Some(r) if config.trust_radii => (r.clone(), r.iter().map(|s| 1.0 / (s * s)).collect()),
+            _ => (vec![config.sigma; k], vec![1.0; k]),
+        };
         Ok(Self {
             model,
             config,
@@ -297,8 +308,23 @@ impl Planner {
             },
             geometry,
             fallback_penalty: vec![0.0; k],
+            radius,
+            rank_scale,
         }
         .with_fallback_penalties())
+    }
+
+    /// The projection radius `σ_k` of each component, shape `(K,)`: the model's trust radii
+    /// ([`PlannerConfig::trust_radii`]) or the config's `sigma` for every component.
+    #[inline]
+    pub fn radii(&self) -> &[f64] {
+        &self.radius
+    }
+
+    /// Whether this planner projects onto the model's per-component trust radii.
+    #[inline]
+    pub fn uses_trust_radii(&self) -> bool {
+        self.config.trust_radii && self.model.metadata().component_sigma.is_some()
     }
 
     /// The model this planner was built from.
