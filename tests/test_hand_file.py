@@ -141,6 +141,8 @@ BROKEN = {
         "couplings.right_gripper_joint.leader: the URDF has no movable joint 'thumb'",
     ),
     "contact model": (lambda d: d.update(contact={"model": "sticky"}), "contact model must be"),
+    "lift force": (lambda d: d.update(lift={"force": -5.0}), "lift.force: must be positive"),
+    "lift torque": (lambda d: d.update(lift={"torque": "strong"}), "lift.torque: must be a finite"),
 }
 
 
@@ -235,14 +237,16 @@ def test_panda_fingers_slide_shut_onto_the_cuboid_and_lift_it():
         assert clearance > 0
         q = scene.close_fingers()
         c = scene.contacts(merge_radius=0.005)
-        # The lift test squeezes the prismatic fingers inwards (their closing direction): the
-        # 0.3 kg cuboid is held; 10 kg (98 N against two 20 N fingers with mu = 1) falls out.
+        # The lift test squeezes the prismatic fingers inwards (their closing direction) with
+        # the hand file's 70 N, not the URDF's 20 N: the 0.3 kg cuboid is held; 20 kg (196 N
+        # against two 70 N fingers with mu = 1) falls out.
         spec = ExecutorSpec("panda", "cuboid", 1.0, 1.0, "soft", 0.005, 0.005, 1e-3)
         lift = LiftTest(scene, spec)
         assert np.array_equal(lift.direction, [-1.0, -1.0])
+        assert np.array_equal(lift.effort, [70.0, 70.0])
         held = lift.run(q)
         lift.close()
-        heavy = LiftTest(scene, spec, mass=10.0)
+        heavy = LiftTest(scene, spec, mass=20.0)
         dropped = not heavy.run(q)
         heavy.close()
     finally:
@@ -254,6 +258,27 @@ def test_panda_fingers_slide_shut_onto_the_cuboid_and_lift_it():
     assert len(c) >= 2
     np.testing.assert_allclose(np.sort(np.abs(c.points[:, 0] - centre[0])), half_width, atol=2e-3)
     assert np.min(c.normals @ c.normals.T) < -0.99
+
+
+def test_lift_squeeze_comes_from_the_hand_file_else_the_capped_urdf_effort():
+    from graspgmm.objects import load_object
+    from graspgmm.pipeline import hand_lift_inputs
+    from graspgmm.scenario import ExecutorSpec
+    from graspgmm.sim.lift import LiftTest
+    from graspgmm.sim.scene import Scene
+
+    # The PR2's revolute jaws: its URDF says 1000, the test's 1 N m cap applies. The squeeze
+    # enters the fit's and
+    # the evaluations' manifests only for a hand that sets one.
+    scene = Scene(get_hand("pr2"), load_object("cuboid", 1.0))
+    try:
+        lift = LiftTest(scene, ExecutorSpec("pr2", "cuboid", 1.0, 1.0, "soft", 0.005, 0.005, 1e-3))
+        assert np.array_equal(lift.effort, [1.0, 1.0])
+        lift.close()
+    finally:
+        scene.close()
+    assert hand_lift_inputs("pr2") == {} and hand_lift_inputs("barrett") == {}
+    assert hand_lift_inputs("panda") == {"lift": {"force": 70.0}}
 
 
 # ---------------------------------------------------------------- a hand the package does not ship

@@ -615,6 +615,20 @@ def _load_json(path: Path, what: str) -> dict:
         raise PipelineError(f"cannot read the {what} {path}: {exc}") from None
 
 
+def hand_lift_inputs(hand) -> dict:
+    """``{"lift": {...}}`` when ``hand``'s file sets a ``[lift]`` squeeze, else ``{}``: it
+    changes every lift test, so the fit's and the evaluations' inputs carry it (and the
+    manifests of hands without one stay valid)."""
+    from graspgmm.hands import HandError, get_hand
+
+    try:
+        d = get_hand(str(hand)).defaults
+    except HandError:
+        return {}
+    squeeze = {k: v for k, v in (("force", d.lift_force), ("torque", d.lift_torque)) if v}
+    return {"lift": squeeze} if squeeze else {}
+
+
 def _forced(rerun: Sequence[str], step: str) -> bool:
     i = STEPS.index(step)
     return any(STEPS.index(s) <= i for s in rerun)
@@ -745,9 +759,11 @@ def run_pipeline(
             log(StepLog(name, "generate", status, step.record["seconds"], step.why))
     res.grasps = step.record.get("grasps")
 
+    lift_inputs = hand_lift_inputs(spec.hand)
     fit_inputs = {
         "dataset_sha256": sha256_file(data),
         **fit_settings.inputs(),
+        **lift_inputs,
         "graspgmm": graspgmm.__version__,
     }
     step = Step(paths.state, name, "fit", model, fit_inputs)
@@ -767,6 +783,7 @@ def run_pipeline(
             "model_sha256": sha256_file(model),
             "dataset_sha256": sha256_file(data),
             **ev.inputs(),
+            **lift_inputs,
             "graspgmm": graspgmm.__version__,
         }
         step = Step(paths.state, name, ev.step, target, eval_inputs)

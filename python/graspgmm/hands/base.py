@@ -148,6 +148,11 @@ class HandDefaults:
         ``graspgmm fit``'s lift pruning defaults for this hand (queries, most rounds).
     lift_min_hold : float, optional
         ``graspgmm fit``'s lift pruning hold rate for this hand.
+    lift_force, lift_torque : float, optional
+        The lift test's squeeze of each prismatic (N) and revolute (N m) closing joint, the
+        hand's rated grip: it replaces the URDF's ``effort`` (pybullet_data's Panda says 20 N;
+        the Franka hand's rated continuous force is 70 N). None: the test's defaults, capped by
+        the URDF's ``effort``.
     """
 
     sampler: str = "lattice"
@@ -158,6 +163,8 @@ class HandDefaults:
     lift_prune_queries: int | None = None
     lift_rounds: int | None = None
     lift_min_hold: float | None = None
+    lift_force: float | None = None
+    lift_torque: float | None = None
 
     def __post_init__(self) -> None:
         if self.sampler not in ("lattice", "optimization"):
@@ -168,6 +175,10 @@ class HandDefaults:
             raise HandError(f"contact model must be 'soft' or 'hard', not {self.contact_model!r}")
         if self.mu is not None and not (np.isfinite(self.mu) and self.mu >= 0):
             raise HandError(f"friction must be a finite number >= 0, not {self.mu}")
+        for what in ("lift_force", "lift_torque"):
+            v = getattr(self, what)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise HandError(f"{what} must be a positive number, not {v!r}")
         for what in ("lift_prune_queries", "lift_rounds"):
             v = getattr(self, what)
             if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 0):

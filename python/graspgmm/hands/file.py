@@ -71,12 +71,14 @@ _TOP_KEYS = {
     "contact",
     "generator",
     "fit",
+    "lift",
 }
 _FINGER_KEYS = {"name", "links", "stages", "tip_link", "tip_point"}
 _STAGE_KEYS = {"rates", "halt_links", "switch_links"}
 _CONTACT_KEYS = {"links", "model", "friction"}
 _GENERATOR_KEYS = {"sampler", "extra", "approach"}
 _FIT_KEYS = {"lift_prune_queries", "lift_rounds", "lift_min_hold"}
+_LIFT_KEYS = {"force", "torque"}
 # Finite-difference step of the closing-direction check (rad or m of stage parameter).
 _SIGN_STEP = 1e-4
 
@@ -257,6 +259,13 @@ def _number(v: Any, what: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
         raise HandFileError(f"{what}: must be a finite number, not {v!r}")
     return float(v)
+
+
+def _positive(v: Any, what: str) -> float:
+    x = _number(v, what)
+    if x <= 0:
+        raise HandFileError(f"{what}: must be positive, not {v!r}")
+    return x
 
 
 def _numbers(v: Any, n: int, what: str) -> np.ndarray:
@@ -499,6 +508,8 @@ def _load(path: Path, ref: str | None) -> Hand:
         contact_links = tuple(dict.fromkeys([palm_link, *(ln for f in fingers for ln in f.links)]))
     generator = _keys(d.get("generator", {}), _GENERATOR_KEYS, "generator")
     fit = _keys(d.get("fit", {}), _FIT_KEYS, "fit")
+    lift = _keys(d.get("lift", {}), _LIFT_KEYS, "lift")
+    squeeze = {k: _positive(lift[k], f"lift.{k}") for k in _LIFT_KEYS if k in lift}
     defaults = HandDefaults(
         sampler=generator.get("sampler", "lattice"),
         extra=generator.get("extra"),
@@ -510,6 +521,8 @@ def _load(path: Path, ref: str | None) -> Hand:
         lift_min_hold=None
         if "lift_min_hold" not in fit
         else _number(fit["lift_min_hold"], "fit.lift_min_hold"),
+        lift_force=squeeze.get("force"),
+        lift_torque=squeeze.get("torque"),
     )
     hand = Hand(
         name=name,

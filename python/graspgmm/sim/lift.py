@@ -186,7 +186,8 @@ class LiftTest:
         rad/s).
     squeeze_distance, max_force, max_linear_velocity : float
         The same for prismatic finger joints (a parallel-jaw gripper): m past the closed
-        position, N (also capped by the URDF's effort), m/s.
+        position, N (also capped by the URDF's effort), m/s. A hand file's ``[lift]`` force and
+        torque replace both caps (:class:`~graspgmm.hands.HandDefaults`).
     settle : float
         Squeeze time without gravity (s) before the phases.
     link_inertia : float
@@ -289,6 +290,12 @@ class LiftTest:
         cap = np.where(prismatic, self.max_force, self.max_torque)
         self.effort[self.effort <= 0] = cap[self.effort <= 0]
         self.effort = np.minimum(self.effort, cap)
+        # A hand file's [lift] force / torque is the hand's rated grip: it replaces the URDF's.
+        rated = hand.defaults
+        if rated.lift_force is not None:
+            self.effort[prismatic] = rated.lift_force
+        if rated.lift_torque is not None:
+            self.effort[~prismatic] = rated.lift_torque
         self.squeeze_by_joint = np.where(prismatic, self.squeeze_distance, self.squeeze)
         self.velocity_by_joint = np.where(prismatic, self.max_linear_velocity, self.max_velocity)
 
