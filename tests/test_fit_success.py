@@ -38,7 +38,7 @@ from graspgmm.sim.judge import EXEC_FIELDS, Executor
 
 #: The planner's summary fields, which the light path shares with evaluate().
 PLAN_FIELDS = (
-    "hand object queries components training_size encoding sigma seed success_rate "
+    "hand object queries components training_size encoding sigma trust_radii seed success_rate "
     "force_closure_rate collision_free_rate feasible_rate projected_rate quality_train_mean "
     "quality_result_mean check_geometry max_attempts backoff_steps planner_collision_free_rate "
     "fallback_rate max_penetration_m query_distance_m dataset"

@@ -29,7 +29,7 @@ FLOORS = (
     ("graspgmm.scenario",),
     ("graspgmm.sim", "graspgmm.view"),
     ("graspgmm.generation", "graspgmm.fitting", "graspgmm.evaluation"),
-    ("graspgmm.selection",),
+    ("graspgmm.selection", "graspgmm.trust_radii"),
     ("graspgmm.pipeline",),
     (
         "graspgmm.table",

@@ -52,6 +52,7 @@ from graspgmm.selection import (
     DEFAULT_SUCCESS_QUERIES,
     SUCCESS_SEED,
 )
+from graspgmm.trust_radii import DEFAULT_TRUST_MIN_SUCCESS, trust_radii
 
 if TYPE_CHECKING:
     from graspgmm.generation.tasks import GenerationSpec
@@ -277,6 +278,11 @@ class FitSettings:
         Refuse a dataset of any other hand.
     validate : bool
         With ``components="success"``: drop the components whose mean grasp fails.
+    trust_samples : int
+        Last, grow per-component trust radii with this many grasps per component and radius
+        (:func:`graspgmm.trust_radii.trust_radii`; 0: off, one σ for all).
+    trust_min_success : float
+        The share of those grasps that must pass (and hold) for a radius to be trusted.
     """
 
     components: str = "success"
@@ -298,6 +304,8 @@ class FitSettings:
     reg_covar: float = DEFAULT_REG_COVAR
     hand: str | None = None
     validate: bool = True
+    trust_samples: int = 0
+    trust_min_success: float = DEFAULT_TRUST_MIN_SUCCESS
 
     def inputs(self) -> dict:
         """The settings that change the model, for the manifest."""
@@ -315,6 +323,8 @@ class FitSettings:
             out.update(restarts=self.restarts, reg_covar=self.reg_covar)
         if success and not self.validate:
             out["validate"] = False
+        if self.trust_samples:
+            out.update(trust_samples=self.trust_samples, trust_min_success=self.trust_min_success)
         if success:
             out.update(
                 success_queries=self.success_queries,
@@ -538,6 +548,16 @@ def fit(data: Path, out: Path, settings: FitSettings) -> tuple[dict, object]:
             info["sigma_scores"] = {f"{sg:g}": float(v) for sg, v in pairs}
             if "sigma_pruned" in md:
                 info["sigma_pruned"] = md["sigma_pruned"]
+    if settings.trust_samples:
+        model, _ = trust_radii(
+            model,
+            data,
+            samples=settings.trust_samples,
+            min_success=settings.trust_min_success,
+            workers=settings.workers,
+            progress=settings.progress,
+        )
+        info["trust_radii"] = model.metadata["component_sigma"]
     info["encoding"] = result.encoding
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.stem}.{os.getpid()}.tmp.json")

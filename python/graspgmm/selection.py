@@ -524,7 +524,8 @@ def subset_model(model, keep: np.ndarray, metadata: dict | None = None):
     keep : ndarray of bool, shape (K,)
         At least one true.
     metadata : dict, optional
-        Replaces the model's (``n_components`` is set either way).
+        Replaces the model's (``n_components`` is set, and ``component_sigma`` subset, either
+        way).
 
     Returns
     -------
@@ -538,6 +539,9 @@ def subset_model(model, keep: np.ndarray, metadata: dict | None = None):
         )
     md = dict(model.metadata if metadata is None else metadata)
     md["n_components"] = int(keep.sum())
+    radii = md.get("component_sigma")
+    if isinstance(radii, list) and len(radii) == len(keep):  # radii follow their components
+        md["component_sigma"] = [r for r, k in zip(radii, keep, strict=True) if k]
     w = np.asarray(model.priors)[keep]
     return graspgmm.GmmModel(
         w / w.sum(),

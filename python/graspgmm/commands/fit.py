@@ -94,6 +94,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         DEFAULT_SUCCESS_K_STEP,
         DEFAULT_SUCCESS_QUERIES,
     )
+    from graspgmm.trust_radii import DEFAULT_TRUST_MIN_SUCCESS, TRUST_GRID
 
     p.description = textwrap.fill(
         "Fit a Gaussian mixture to a grasp dataset (paper, sec. III.B): object-frame poses, "
@@ -232,6 +233,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         f"the hand file's [fit] lift_rounds, else {DEFAULT_LIFT_ROUNDS})",
     )
     p.add_argument(
+        "--trust-samples",
+        type=nonneg_int,
+        default=0,
+        metavar="N",
+        help="last, grow each component's trust radius (metadata component_sigma) along "
+        f"Mahalanobis radii {', '.join(f'{r:g}' for r in TRUST_GRID)} while at least "
+        "--trust-min-success of N grasps on the radius pass and hold in the lift test; the "
+        "planner then projects onto each component's own radius (default 0: off, one sigma)",
+    )
+    p.add_argument(
+        "--trust-min-success",
+        type=fraction,
+        default=DEFAULT_TRUST_MIN_SUCCESS,
+        metavar="F",
+        help=f"share of a radius's grasps that must pass (default {DEFAULT_TRUST_MIN_SUCCESS:g})",
+    )
+    p.add_argument(
         "--min-quality-quantile",
         type=float,
         default=0.0,
@@ -303,6 +321,7 @@ def settings_from_args(args: argparse.Namespace, hand=None, components: str | No
         SUCCESS_SEED,
         lift_prune_queries_for,
     )
+    from graspgmm.trust_radii import DEFAULT_TRUST_MIN_SUCCESS
 
     if not (args.reg_covar > 0 and np.isfinite(args.reg_covar)):
         raise FittingError(f"--reg-covar must be a positive number, got {args.reg_covar}")
@@ -335,6 +354,8 @@ def settings_from_args(args: argparse.Namespace, hand=None, components: str | No
         reg_covar=args.reg_covar,
         hand=args.hand,
         validate=not keep_all,
+        trust_samples=getattr(args, "trust_samples", 0),
+        trust_min_success=getattr(args, "trust_min_success", DEFAULT_TRUST_MIN_SUCCESS),
     )
 
 

@@ -215,6 +215,7 @@ _HEAD_FIELDS = (
     "training_size",
     "encoding",
     "sigma",
+    "trust_radii",
     "seed",
     "success_rate",
     "force_closure_rate",
@@ -248,6 +249,8 @@ def _plan_summary(
         "training_size": int(meta.get("training_size", len(ds))),
         "encoding": model.orientation_encoding,
         "sigma": float(planner.sigma),
+        # The per-component radii the planner projected onto in place of sigma, if any.
+        "trust_radii": planner.radii.tolist() if planner.trust_radii else None,
         "seed": int(opts["seed"]),
         "success_rate": mean_rate(ok),
         "force_closure_rate": mean_rate(plan_nom[:, EXEC_COLUMNS["force_closure"]] > 0),

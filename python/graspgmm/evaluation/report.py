@@ -93,12 +93,19 @@ def write_report(result: dict, out_dir: str | os.PathLike, renders: int = 0) -> 
     def q(x):
         return "–" if x is None else f"{x:.4f}"
 
+    radii = s.get("trust_radii")
+    if radii:  # per-component radii replace sigma
+        lo, mid, hi = np.min(radii), np.median(radii), np.max(radii)
+        sigma = f"trust radii {lo:g}–{hi:g} (median {mid:g})"
+    else:
+        sigma = f"sigma = {s['sigma']}"
+
     lines = [
         f"# Evaluation: {s['hand']} / {s['object']}",
         "",
         f"{n} queries (seed {s['seed']}), {s['query_distance_m'][0] * 100:.0f}–"
         f"{s['query_distance_m'][1] * 100:.0f} cm from the surface, orientation uniform on "
-        f"SO(3); K = {s['components']}, {s['encoding']} encoding, sigma = {s['sigma']}. "
+        f"SO(3); K = {s['components']}, {s['encoding']} encoding, {sigma}. "
         f"Training set: `{s['dataset']}`.",
         "",
         "## Table I (paper's columns; the paper's value in brackets)",

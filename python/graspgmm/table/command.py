@@ -219,6 +219,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="the checked evaluation also judges the nearest validated training grasp "
         "(graspgmm evaluate --validated-baseline; about 24 executions per training grasp)",
     )
+    p.add_argument(
+        "--trust-samples",
+        type=nonneg_int,
+        default=0,
+        metavar="N",
+        help="last step of each fit: per-component trust radii from N grasps per component and "
+        "radius (graspgmm fit --trust-samples; default 0: off, one sigma)",
+    )
     add_workers(p, "worker processes for every step")
     p.add_argument(
         "--graspit-dir",
@@ -299,6 +307,7 @@ def options_from_args(args: argparse.Namespace) -> TableOptions:
         sigma=args.sigma,
         lift_queries=args.lift_queries,
         validated_baseline=args.validated_baseline,
+        trust_samples=args.trust_samples,
         workers=args.workers,
         graspit_dir=args.graspit_dir,
         progress=not args.no_progress,

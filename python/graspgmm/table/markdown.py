@@ -361,6 +361,7 @@ def command_line(rows: Sequence[Row], opts: TableOptions) -> str:
         "seed": "--seed",
         "sigma": "--sigma",
         "lift_queries": "--lift-queries",
+        "trust_samples": "--trust-samples",
     }
     for key, flag in flags.items():
         value = getattr(opts, key)

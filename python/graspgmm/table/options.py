@@ -72,6 +72,9 @@ class TableOptions:
         Queries run through the lift test in each evaluation.
     validated_baseline : bool
         The checked evaluation also judges the nearest validated training grasp.
+    trust_samples : int
+        Last step of the fit: per-component trust radii from this many grasps per component
+        and radius (0: off, one σ).
     workers : int
     graspit_dir : Path or None
     progress : bool
@@ -100,6 +103,7 @@ class TableOptions:
     sigma: float | None = None
     lift_queries: int = DEFAULT_LIFT_QUERIES
     validated_baseline: bool = False
+    trust_samples: int = 0
     workers: int = 1
     graspit_dir: Path | None = None
     progress: bool = True
@@ -166,6 +170,7 @@ class TableOptions:
             lift_min_hold=self.lift_min_hold_for(row),
             lift_rounds=self.lift_rounds_for(row),
             workers=self.workers,
+            trust_samples=self.trust_samples,
         )
 
     def evaluations(self) -> list[EvalSettings]:
