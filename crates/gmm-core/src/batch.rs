@@ -27,6 +27,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+use crate::catalog::CatalogPlanner;
 use crate::error::{BatchError, QueryError};
 use crate::nearest::{NearestGrasp, NearestGrasps};
 use crate::planner::{Grasp, Planner, QueryPlan, Workspace};
@@ -208,6 +209,37 @@ impl Rows<'_> {
     }
 }
 
+impl Rows<'_> {
+    /// [`plan`](Self::plan) with row `i`'s planner the catalogue's object `objects[i]`; each
+    /// object's workspace is made on its first row in this work item.
+    fn plan_catalog(
+        &mut self,
+        catalog: &CatalogPlanner,
+        objects: &[usize],
+        poses: &Poses<'_>,
+    ) -> Result<(), (usize, QueryError)> {
+        let mut workspaces: Vec<Option<Workspace>> = vec![None; catalog.len()];
+        let (dout, tips) = (self.dout, self.tips);
+        for (r, grasp) in self.grasps.iter_mut().enumerate() {
+            let i = self.start + r;
+            let (hand, object) = poses.row(i);
+            let c = objects[i];
+            let Some(planner) = catalog.planner(c) else {
+                // Not reached: plan_catalog_batch checked every position first.
+                return Err((i, QueryError::NoOrientationEncoding));
+            };
+            let ws = workspaces[c].get_or_insert_with(|| Workspace::new(planner));
+            *grasp = planner.plan(hand, object, ws).map_err(|e| (i, e))?;
+            self.joints[r * dout..(r + 1) * dout].copy_from_slice(ws.joints());
+            self.joints_cov[r * dout * dout..(r + 1) * dout * dout].copy_from_slice(ws.joints_cov());
+            if tips > 0 {
+                self.fingertips[r * tips..(r + 1) * tips].copy_from_slice(ws.fingertip_distances());
+            }
+        }
+        Ok(())
+    }
+}
+
 /// A batch's input rows: `n` hand poses and one object pose or one per row.
 struct Poses<'a> {
     hands: &'a [f64],
@@ -293,6 +325,66 @@ pub fn plan_batch(
                 return None;
             }
             let result = rows.plan(planner, &poses).err();
+            if let Some((i, _)) = result {
+                first_failure.fetch_min(i, Ordering::Relaxed);
+            }
+            result
+        })
+        .min_by_key(|(i, _)| *i);
+    if let Some((row, error)) = failure {
+        out.clear();
+        return Err(BatchError::Row { row, error });
+    }
+    Ok(())
+}
+
+/// [`plan_batch`] across a catalogue: row `i` plans hand pose `i` against object pose `i` (or
+/// the one pose) with the planner of the catalogue's object at position `objects[i]`
+/// ([`CatalogPlanner::index_of`]). Row `i` of `out` is bit for bit what
+/// [`CatalogPlanner::plan_index`] returns for it.
+///
+/// Errors, with `out` left empty: [`BatchError::HandPoses`] and [`BatchError::ObjectPoses`] as
+/// in [`plan_batch`]; [`BatchError::Objects`] when `objects` does not have one entry per row;
+/// [`BatchError::ObjectIndex`] for the first row whose position is past the catalogue's end
+/// (before any row is planned); [`BatchError::Row`] for the first row an object's planner
+/// refuses. Never panics.
+pub fn plan_catalog_batch(
+    catalog: &CatalogPlanner,
+    objects: &[usize],
+    hand_poses: &[f64],
+    object_poses: &[f64],
+    out: &mut GraspBatch,
+) -> Result<(), BatchError> {
+    out.clear();
+    let poses = Poses::new(hand_poses, object_poses)?;
+    if objects.len() != poses.n {
+        return Err(BatchError::Objects {
+            expected: poses.n,
+            found: objects.len(),
+        });
+    }
+    if let Some((row, &index)) = objects.iter().enumerate().find(|(_, &c)| c >= catalog.len()) {
+        return Err(BatchError::ObjectIndex {
+            row,
+            index,
+            len: catalog.len(),
+        });
+    }
+    // A catalogue's planners share their outputs and fingertips (CatalogPlanner::new).
+    let Some(first) = catalog.planner(0) else {
+        return Ok(());
+    };
+    let n_tips = first.geometry().map_or(0, |g| g.fingertip_names().len());
+    out.reset(poses.n, first.n_outputs(), n_tips);
+    let first_failure = AtomicUsize::new(usize::MAX);
+    let failure = out
+        .chunks(BATCH_CHUNK)
+        .into_par_iter()
+        .filter_map(|mut rows| {
+            if rows.start > first_failure.load(Ordering::Relaxed) {
+                return None;
+            }
+            let result = rows.plan_catalog(catalog, objects, &poses).err();
             if let Some((i, _)) = result {
                 first_failure.fetch_min(i, Ordering::Relaxed);
             }

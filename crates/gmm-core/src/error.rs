@@ -295,6 +295,24 @@ pub enum BatchError {
         /// Length of the slice given.
         found: usize,
     },
+    /// A catalogue batch's object column does not have one entry per row.
+    #[error("`objects` has {found} entries, expected one per hand pose ({expected})")]
+    Objects {
+        /// Number of rows.
+        expected: usize,
+        /// Entries given.
+        found: usize,
+    },
+    /// A catalogue batch's row names an object position past the catalogue's end.
+    #[error("row {row}: object index {index} is out of range for a catalogue of {len}")]
+    ObjectIndex {
+        /// The first such row.
+        row: usize,
+        /// Its position.
+        index: usize,
+        /// Number of objects.
+        len: usize,
+    },
     /// The planner cannot plan poses at all ([`QueryError::NoOrientationEncoding`]).
     #[error(transparent)]
     Query(#[from] QueryError),
@@ -306,6 +324,79 @@ pub enum BatchError {
         /// Index of the row.
         row: usize,
         /// Why [`Planner::plan`](crate::Planner::plan) refused it.
+        error: QueryError,
+    },
+}
+
+/// Why a [`CatalogPlanner`](crate::catalog::CatalogPlanner) cannot be built or cannot plan.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum CatalogError {
+    /// A catalogue needs at least one object.
+    #[error("a catalogue needs at least one object")]
+    Empty,
+    /// An object name is empty or given twice.
+    #[error("object name `{name}` {reason}")]
+    Name {
+        /// The name.
+        name: String,
+        /// What is wrong with it.
+        reason: &'static str,
+    },
+    /// A planner's outputs or fingertips differ from the first object's: a catalogue is one
+    /// hand's models.
+    #[error(
+        "object `{name}`: its model has {} outputs and {} fingertips, the catalogue's first {} and {} (one hand per catalogue)",
+        found.0, found.1, expected.0, expected.1
+    )]
+    Mixed {
+        /// The object.
+        name: String,
+        /// The first object's (outputs, fingertips).
+        expected: (usize, usize),
+        /// This object's.
+        found: (usize, usize),
+    },
+    /// A model file cannot be read, or no planner can be built from it.
+    #[error("object `{name}` ({}): {reason}", path.display())]
+    Load {
+        /// The object.
+        name: String,
+        /// Its model file.
+        path: std::path::PathBuf,
+        /// The file could not be read at all (missing, a folder, no permission).
+        unreadable: bool,
+        /// The model's or planner's error.
+        reason: String,
+    },
+    /// The catalogue has no object of this name.
+    #[error("the catalogue has no object `{name}`")]
+    UnknownObject {
+        /// The name asked for.
+        name: String,
+    },
+    /// An object position past the end.
+    #[error("object index {index} is out of range for a catalogue of {len}")]
+    Index {
+        /// The position asked for.
+        index: usize,
+        /// Number of objects.
+        len: usize,
+    },
+    /// The workspace was made for another catalogue.
+    #[error("the workspace holds {found} planners' scratch, the catalogue has {expected}")]
+    Workspace {
+        /// Objects of this catalogue.
+        expected: usize,
+        /// Workspaces in the one given.
+        found: usize,
+    },
+    /// The object's planner refused the query.
+    #[error("object `{name}`: {error}")]
+    Query {
+        /// The object.
+        name: String,
+        /// The planner's error.
         error: QueryError,
     },
 }

@@ -40,6 +40,7 @@
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 pub mod batch;
+pub mod catalog;
 pub mod collision;
 pub mod control_loop;
 pub mod encoding;
@@ -55,11 +56,12 @@ pub mod planner;
 pub mod synthetic;
 
 pub use batch::{plan_batch, time_plans, GraspBatch};
+pub use catalog::{CatalogPlanner, CatalogWorkspace};
 pub use collision::{CheckWorkspace, HandObjectGeometry, MAX_CALLS_PER_PAIR};
 pub use encoding::{
     pose_from_slice, pose_to_array, OrientationEncoding, MAX_POSITION, QUATERNION_NORM_TOLERANCE,
 };
-pub use error::{BatchError, ConfigError, ModelError, PlannerError, QueryError};
+pub use error::{BatchError, CatalogError, ConfigError, ModelError, PlannerError, QueryError};
 pub use geometry::GeometrySpec;
 pub use model::{
     GmmModel, Metadata, Normalization, MAX_MEAN, MAX_MODEL_BYTES, MAX_SCALE, MIN_SCALE, SCHEMA_VERSION,

@@ -410,11 +410,18 @@ impl GmmModel {
     /// [`new`](Self::new) and [`with_geometry`](Self::with_geometry).
     pub fn from_json(text: &str) -> Result<Self, ModelError> {
         check_size(text.len() as u64)?;
-        let de = &mut serde_json::Deserializer::from_str(text);
-        let file: ModelFile = serde_path_to_error::deserialize(de).map_err(|e| ModelError::Json {
-            field: e.path().to_string(),
-            message: e.inner().to_string(),
-        })?;
+        // The plain parser first; only a file that fails is parsed again to name the field
+        // (tracking the path costs about as much as the parse itself).
+        let file: ModelFile = match serde_json::from_str(text) {
+            Ok(file) => file,
+            Err(_) => {
+                let de = &mut serde_json::Deserializer::from_str(text);
+                serde_path_to_error::deserialize(de).map_err(|e| ModelError::Json {
+                    field: e.path().to_string(),
+                    message: e.inner().to_string(),
+                })?
+            }
+        };
         if file.schema_version != SCHEMA_VERSION {
             return Err(ModelError::UnsupportedSchema {
                 found: file.schema_version,

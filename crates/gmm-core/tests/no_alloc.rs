@@ -178,3 +178,33 @@ fn nearest_grasp_lookups_allocate_nothing() {
     assert_eq!(ALLOCATIONS.load(Ordering::Relaxed), 0);
     assert!(found > 0);
 }
+
+#[test]
+fn catalogue_plans_allocate_nothing() {
+    use gmm_core::synthetic::random_hand_poses;
+    use gmm_core::{CatalogPlanner, CatalogWorkspace, Planner};
+
+    let entries = (0..20u64)
+        .map(|i| {
+            let model = random_pose_model(8, OrientationEncoding::Rot6, 2, i);
+            (format!("object{i}"), Planner::new(model).unwrap())
+        })
+        .collect();
+    let catalog = CatalogPlanner::new(entries).unwrap();
+    let mut ws = CatalogWorkspace::new(&catalog);
+    let names: Vec<String> = catalog.names().to_vec();
+    let hands = random_hand_poses(2000, 0.3, 6);
+    let object = [0.1, 0.0, 0.2, 0.0, 0.0, 0.0, 1.0];
+    let mut projected = 0usize;
+    ALLOCATIONS.store(0, Ordering::Relaxed);
+    COUNTING.with(|c| c.set(true));
+    for (i, h) in hands.iter().enumerate() {
+        let g = catalog
+            .plan(h, &names[i % names.len()], &object, &mut ws)
+            .unwrap();
+        projected += usize::from(g.plan.projected);
+    }
+    COUNTING.with(|c| c.set(false));
+    assert_eq!(ALLOCATIONS.load(Ordering::Relaxed), 0);
+    assert!(projected > 0);
+}

@@ -78,6 +78,17 @@ pub fn batch_error(e: gmm_core::BatchError) -> PyErr {
     QueryError::new_err(e.to_string())
 }
 
+/// Maps a catalogue error: a bad catalogue or model file as ModelError (an unreadable file as
+/// OSError), a bad object name or query as QueryError.
+pub fn catalog_error(e: gmm_core::CatalogError) -> PyErr {
+    use gmm_core::CatalogError as E;
+    match e {
+        E::Load { unreadable: true, .. } => PyOSError::new_err(e.to_string()),
+        E::Empty | E::Name { .. } | E::Mixed { .. } | E::Load { .. } => ModelError::new_err(e.to_string()),
+        _ => QueryError::new_err(e.to_string()),
+    }
+}
+
 /// A shape or type problem with an argument, raised as QueryError.
 pub fn bad_argument(message: String) -> PyErr {
     QueryError::new_err(message)

@@ -2,6 +2,7 @@
 //! the core, this crate only converts arguments, maps errors and releases the GIL in batch calls.
 
 mod batch;
+mod catalog;
 mod control_loop;
 mod convert;
 mod encoding;
@@ -34,6 +35,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<planner::PyGrasp>()?;
     m.add_class::<batch::PyGraspBatch>()?;
     m.add_class::<nearest::PyNearestGrasps>()?;
+    m.add_class::<catalog::PyCatalogPlanner>()?;
     m.add_function(wrap_pyfunction!(control_loop::run_control_loop, m)?)?;
     m.add_function(wrap_pyfunction!(encoding::encode_orientation, m)?)?;
     m.add_function(wrap_pyfunction!(encoding::decode_orientation, m)?)?;

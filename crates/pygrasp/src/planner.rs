@@ -40,6 +40,23 @@ pub struct PyGrasp {
     fingertips: Vec<f64>,
 }
 
+impl PyGrasp {
+    /// The grasp `g` a plan returned, with the joints and fingertips left in `ws`.
+    pub(crate) fn from_core(g: &gmm_core::Grasp, ws: &Workspace) -> Self {
+        Self {
+            hand_pose: g.hand_pose,
+            joints: ws.joints().to_vec(),
+            joints_cov: ws.joints_cov().to_vec(),
+            projected: g.plan.projected,
+            nearest_component: g.plan.nearest_component,
+            mahalanobis: g.plan.mahalanobis,
+            membership: g.plan.membership,
+            check: g.check,
+            fingertips: ws.fingertip_distances().to_vec(),
+        }
+    }
+}
+
 #[pymethods]
 impl PyGrasp {
     /// Whether the planner checked this grasp against the geometry.
@@ -245,7 +262,11 @@ pub struct PyPlanner {
 }
 
 /// A pose argument as a 7-slice: float64 numpy arrays are read in place, sequences copied.
-fn with_pose<R>(obj: &Bound<'_, PyAny>, name: &str, f: impl FnOnce(&[f64]) -> PyResult<R>) -> PyResult<R> {
+pub(crate) fn with_pose<R>(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+    f: impl FnOnce(&[f64]) -> PyResult<R>,
+) -> PyResult<R> {
     if let Ok(arr) = obj.extract::<PyReadonlyArray1<'_, f64>>() {
         if let Ok(s) = arr.as_slice() {
             return f(s);
@@ -489,17 +510,7 @@ impl PyPlanner {
             with_pose(object_pose, "object_pose", |o| {
                 let mut ws = self.workspace();
                 let g = self.planner.plan(h, o, &mut ws).map_err(query_error)?;
-                Ok(PyGrasp {
-                    hand_pose: g.hand_pose,
-                    joints: ws.joints().to_vec(),
-                    joints_cov: ws.joints_cov().to_vec(),
-                    projected: g.plan.projected,
-                    nearest_component: g.plan.nearest_component,
-                    mahalanobis: g.plan.mahalanobis,
-                    membership: g.plan.membership,
-                    check: g.check,
-                    fingertips: ws.fingertip_distances().to_vec(),
-                })
+                Ok(PyGrasp::from_core(&g, &ws))
             })
         })
     }
