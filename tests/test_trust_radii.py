@@ -15,6 +15,7 @@ from scipy.spatial.distance import mahalanobis
 import graspgmm
 from graspgmm.cli import main
 from graspgmm.errors import EvaluationError
+from graspgmm.evaluation.evaluate import planned_success
 from graspgmm.fitting.export import fit_dataset
 from graspgmm.generation import run
 from graspgmm.generation.lattice import LatticeTask
@@ -22,7 +23,7 @@ from graspgmm.outputs import sha256_file
 from graspgmm.scenario import ExecutorSpec
 from graspgmm.selection import subset_model
 from graspgmm.sim.judge import Executor
-from graspgmm.trust_radii import TRUST_SEED, shell_queries, trust_radii
+from graspgmm.trust_radii import TRUST_LANDING_SEED, TRUST_SEED, shell_queries, trust_radii
 
 
 @pytest.fixture(scope="module")
@@ -133,6 +134,32 @@ def test_radii_grow_while_the_shell_grasps_pass(trained) -> None:
         assert np.mean(ok) == share
 
 
+def test_landings_step_radii_back_down_the_grid(trained) -> None:
+    model, data, _ = trained
+    grid = (1.5, 2.5, 4.0)
+    kw = dict(samples=2, radii=grid, min_success=0.5, lift=False)
+    grown, rec = trust_radii(model, data, **kw)
+    shrunk, record = trust_radii(model, data, **kw, landing_queries=12)
+    assert record["rounds"] == rec["rounds"] and record["landing_queries"] == 12
+    before = np.array(grown.metadata["component_sigma"])
+    after = np.array(shrunk.metadata["component_sigma"])
+    steps = [1.0, *grid]
+    # Each round steps every listed component one grid value down, never below the start.
+    expect = before.copy()
+    for rd in record["landings"]:
+        for c in rd["stepped_back"]:
+            assert expect[c] > 1.0
+            expect[c] = steps[steps.index(expect[c]) - 1]
+    np.testing.assert_array_equal(after, expect)
+    assert any(rd["stepped_back"] for rd in record["landings"])  # the data exercise the rule
+    assert len(record["landings"]) == 3 or record["landings"][-1]["stepped_back"] == []
+    # The first round judged the grown radii: its success is the light evaluation's.
+    first = planned_success(
+        model=grown, dataset=data, queries=12, seed=TRUST_LANDING_SEED, progress=False
+    )
+    assert record["landings"][0]["success"] == first["summary"]["success_rate"]
+
+
 def test_bad_options_are_errors(trained) -> None:
     model, data, _ = trained
     for kw, what in [
@@ -142,6 +169,7 @@ def test_bad_options_are_errors(trained) -> None:
         ({"min_success": 1.5}, "min_success"),
         ({"radii": (1.0, 0.5)}, "radii"),
         ({"radii": (0.5, float("nan"))}, "radii"),
+        ({"landing_queries": -1}, "landing_queries"),
     ]:
         with pytest.raises(EvaluationError, match=what):
             trust_radii(model, data, **kw)

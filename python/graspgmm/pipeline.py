@@ -283,6 +283,8 @@ class FitSettings:
         (:func:`graspgmm.trust_radii.trust_radii`; 0: off, one σ for all).
     trust_min_success : float
         The share of those grasps that must pass (and hold) for a radius to be trusted.
+    trust_landing_queries : int
+        Then held-out queries per round whose landings step radii back (0: off).
     """
 
     components: str = "success"
@@ -306,6 +308,7 @@ class FitSettings:
     validate: bool = True
     trust_samples: int = 0
     trust_min_success: float = DEFAULT_TRUST_MIN_SUCCESS
+    trust_landing_queries: int = 0
 
     def inputs(self) -> dict:
         """The settings that change the model, for the manifest."""
@@ -325,6 +328,8 @@ class FitSettings:
             out["validate"] = False
         if self.trust_samples:
             out.update(trust_samples=self.trust_samples, trust_min_success=self.trust_min_success)
+            if self.trust_landing_queries:
+                out["trust_landing_queries"] = self.trust_landing_queries
         if success:
             out.update(
                 success_queries=self.success_queries,
@@ -554,6 +559,7 @@ def fit(data: Path, out: Path, settings: FitSettings) -> tuple[dict, object]:
             data,
             samples=settings.trust_samples,
             min_success=settings.trust_min_success,
+            landing_queries=settings.trust_landing_queries,
             workers=settings.workers,
             progress=settings.progress,
         )

@@ -14,12 +14,12 @@ from __future__ import annotations
 import numpy as np
 
 import graspgmm
-from graspgmm.evaluation.evaluate import EvaluationError, load_inputs
+from graspgmm.evaluation.evaluate import EvaluationError, load_inputs, planned_success
 from graspgmm.scenario import DEFAULT_MAX_PENETRATION, ExecutorSpec
 from graspgmm.selection import subset_model
 from graspgmm.sim.judge import EXEC_COLUMNS, execute_all, passes_criteria
 
-__all__ = ["TRUST_GRID", "TRUST_SEED", "shell_queries", "trust_radii"]
+__all__ = ["TRUST_GRID", "TRUST_LANDING_SEED", "TRUST_SEED", "shell_queries", "trust_radii"]
 
 #: Seed of the shell samples (no evaluation, K or σ rule uses it).
 TRUST_SEED = 15485863
@@ -29,6 +29,13 @@ TRUST_GRID = (0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0)
 DEFAULT_TRUST_MIN_SUCCESS = 0.95
 #: Shell samples per component and radius of ``graspgmm fit --trust-samples`` by default.
 DEFAULT_TRUST_SAMPLES = 24
+#: Seed of the held-out queries that shrink radii by the planner's landings (not the
+#: evaluation's, the K rule's or the prunings').
+TRUST_LANDING_SEED = 32452843
+#: Least landings on a component before its landings can shrink its radius.
+TRUST_MIN_LANDINGS = 3
+#: Most rounds of shrinking.
+TRUST_LANDING_ROUNDS = 3
 #: The σ of the planner that regresses the fingers at a shell point: far above any radius, so
 #: that every shell point is planned where it is (not projected).
 _KEEP_SIGMA = 1e3
@@ -82,6 +89,7 @@ def trust_radii(
     min_success: float = DEFAULT_TRUST_MIN_SUCCESS,
     lift: bool = True,
     seed: int = TRUST_SEED,
+    landing_queries: int = 0,
     workers: int = 1,
     max_penetration: float = DEFAULT_MAX_PENETRATION,
     progress: bool = False,
@@ -111,8 +119,16 @@ def trust_radii(
         In (0, 1].
     lift : bool
         A grasp passes only if it also holds in the lift test.
-    seed, workers, max_penetration, progress
-        Shell seed; as in :func:`~graspgmm.evaluation.evaluate.evaluate`.
+    seed : int
+        Seed of the shell directions.
+    landing_queries : int
+        Then, per round (at most :data:`TRUST_LANDING_ROUNDS`), plan this many held-out
+        queries (seed :data:`TRUST_LANDING_SEED` + round, geometry check on) with the radii
+        found and execute (and, with ``lift``, lift-test) the grasps; a component with at least
+        :data:`TRUST_MIN_LANDINGS` landings of which fewer than ``min_success`` pass steps its
+        radius back down the grid (to the planner σ at the least). 0: off.
+    workers, max_penetration, progress
+        As in :func:`~graspgmm.evaluation.evaluate.evaluate`.
 
     Returns
     -------
@@ -121,7 +137,9 @@ def trust_radii(
         ``metadata["trust_radii"]``, the record below.
     record : dict
         ``rule``, ``samples``, ``min_success``, ``lift``, ``seed``, ``sigma`` (the start) and
-        ``rounds``: per radius tried, the components tested and their shares of passing grasps.
+        ``rounds``: per radius tried, the components tested and their shares of passing
+        grasps; with ``landing_queries``, ``landing_queries`` and ``landings``: per round, the
+        success and the components stepped back.
 
     Raises
     ------
@@ -130,6 +148,14 @@ def trust_radii(
     """
     if isinstance(samples, bool) or not isinstance(samples, int | np.integer) or samples < 1:
         raise EvaluationError(f"samples must be a positive integer, got {samples!r}")
+    if (
+        isinstance(landing_queries, bool)
+        or not isinstance(landing_queries, int | np.integer)
+        or landing_queries < 0
+    ):
+        raise EvaluationError(
+            f"landing_queries must be a non-negative integer, got {landing_queries!r}"
+        )
     if not (isinstance(min_success, int | float) and 0.0 < min_success <= 1.0):
         raise EvaluationError(f"min_success must be in (0, 1], got {min_success!r}")
     grid = np.asarray(radii, dtype=float)
@@ -180,7 +206,44 @@ def trust_radii(
         record["rounds"].append(
             {"radius": float(r), "tested": tested.tolist(), "success": share.tolist()}
         )
+    steps = np.r_[start, grid[grid > start]]
+    if landing_queries:
+        record["landing_queries"] = int(landing_queries)
+        record["landings"] = []
+    for rnd in range(TRUST_LANDING_ROUNDS if landing_queries else 0):
+        trusted = _with_radii(model, radius, record)
+        run = planned_success(
+            model=trusted,
+            dataset=dataset_path,
+            queries=int(landing_queries),
+            seed=TRUST_LANDING_SEED + rnd,
+            workers=workers,
+            progress=progress,
+            lift=lift,
+            max_penetration=max_penetration,
+        )
+        pq = run["per_query"]
+        ok = passes_criteria(pq["plan"])
+        if lift:
+            ok &= pq["plan"][:, EXEC_COLUMNS["lift"]] > 0
+        landed = np.bincount(pq["plan_component"], minlength=k)
+        good = np.bincount(pq["plan_component"], weights=ok, minlength=k)
+        # share < min_success  <=>  good < min_success * landed (no division by zero)
+        back = (landed >= TRUST_MIN_LANDINGS) & (good < min_success * landed) & (radius > start)
+        record["landings"].append(
+            {"success": float(ok.mean()), "stepped_back": np.flatnonzero(back).tolist()}
+        )
+        if not back.any():
+            break
+        for c in np.flatnonzero(back):
+            radius[c] = steps[np.searchsorted(steps, radius[c]) - 1]
+    trusted = _with_radii(model, radius, record)
+    return trusted, record
+
+
+def _with_radii(model, radius: np.ndarray, record: dict):
+    """``model`` with ``radius`` as its trust radii and ``record`` as their record."""
     md = dict(model.metadata)
     md["component_sigma"] = radius.tolist()
     md["trust_radii"] = record
-    return subset_model(model, np.ones(k, dtype=bool), md), record
+    return subset_model(model, np.ones(model.n_components, dtype=bool), md)

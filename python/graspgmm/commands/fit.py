@@ -250,6 +250,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"share of a radius's grasps that must pass (default {DEFAULT_TRUST_MIN_SUCCESS:g})",
     )
     p.add_argument(
+        "--trust-landing-queries",
+        type=nonneg_int,
+        default=0,
+        metavar="N",
+        help="with --trust-samples: then plan N held-out queries per round (at most 3) and step "
+        "back the radius of each component whose planned grasps pass less often than "
+        "--trust-min-success (default 0: off)",
+    )
+    p.add_argument(
         "--min-quality-quantile",
         type=float,
         default=0.0,
@@ -356,6 +365,7 @@ def settings_from_args(args: argparse.Namespace, hand=None, components: str | No
         validate=not keep_all,
         trust_samples=getattr(args, "trust_samples", 0),
         trust_min_success=getattr(args, "trust_min_success", DEFAULT_TRUST_MIN_SUCCESS),
+        trust_landing_queries=getattr(args, "trust_landing_queries", 0),
     )
 
 
