@@ -191,14 +191,23 @@ struct Rows<'a> {
 }
 
 impl Rows<'_> {
-    /// Plans the rows in order with one fresh workspace; stops at the first row that fails.
-    fn plan(&mut self, planner: &Planner, poses: &Poses<'_>) -> Result<(), (usize, QueryError)> {
-        let mut ws = Workspace::new(planner);
+    /// Plans the rows in order, row `i` with planner `planner_of(i) = (slot, planner)` and the
+    /// workspace of its slot (`slots` of them, each made on its slot's first row in this work
+    /// item); stops at the first row that fails.
+    fn plan<'p>(
+        &mut self,
+        poses: &Poses<'_>,
+        slots: usize,
+        planner_of: impl Fn(usize) -> (usize, &'p Planner),
+    ) -> Result<(), (usize, QueryError)> {
+        let mut workspaces: Vec<Option<Workspace>> = vec![None; slots];
         let (dout, tips) = (self.dout, self.tips);
         for (r, grasp) in self.grasps.iter_mut().enumerate() {
             let i = self.start + r;
             let (hand, object) = poses.row(i);
-            *grasp = planner.plan(hand, object, &mut ws).map_err(|e| (i, e))?;
+            let (slot, planner) = planner_of(i);
+            let ws = workspaces[slot].get_or_insert_with(|| Workspace::new(planner));
+            *grasp = planner.plan(hand, object, ws).map_err(|e| (i, e))?;
             self.joints[r * dout..(r + 1) * dout].copy_from_slice(ws.joints());
             self.joints_cov[r * dout * dout..(r + 1) * dout * dout].copy_from_slice(ws.joints_cov());
             if tips > 0 {
@@ -209,35 +218,34 @@ impl Rows<'_> {
     }
 }
 
-impl Rows<'_> {
-    /// [`plan`](Self::plan) with row `i`'s planner the catalogue's object `objects[i]`; each
-    /// object's workspace is made on its first row in this work item.
-    fn plan_catalog(
-        &mut self,
-        catalog: &CatalogPlanner,
-        objects: &[usize],
-        poses: &Poses<'_>,
-    ) -> Result<(), (usize, QueryError)> {
-        let mut workspaces: Vec<Option<Workspace>> = vec![None; catalog.len()];
-        let (dout, tips) = (self.dout, self.tips);
-        for (r, grasp) in self.grasps.iter_mut().enumerate() {
-            let i = self.start + r;
-            let (hand, object) = poses.row(i);
-            let c = objects[i];
-            let Some(planner) = catalog.planner(c) else {
-                // Not reached: plan_catalog_batch checked every position first.
-                return Err((i, QueryError::NoOrientationEncoding));
-            };
-            let ws = workspaces[c].get_or_insert_with(|| Workspace::new(planner));
-            *grasp = planner.plan(hand, object, ws).map_err(|e| (i, e))?;
-            self.joints[r * dout..(r + 1) * dout].copy_from_slice(ws.joints());
-            self.joints_cov[r * dout * dout..(r + 1) * dout * dout].copy_from_slice(ws.joints_cov());
-            if tips > 0 {
-                self.fingertips[r * tips..(r + 1) * tips].copy_from_slice(ws.fingertip_distances());
+/// Plans `out`'s rows (already sized) in parallel work items of [`BATCH_CHUNK`] rows with
+/// `plan`; on a failure, `out` is emptied and the lowest failing row reported.
+fn plan_chunks(
+    out: &mut GraspBatch,
+    plan: impl Fn(&mut Rows<'_>) -> Result<(), (usize, QueryError)> + Sync,
+) -> Result<(), BatchError> {
+    // Work items whose rows all lie past a known failure are skipped; the item holding the
+    // lowest failing row never is, so the reported row does not depend on scheduling.
+    let first_failure = AtomicUsize::new(usize::MAX);
+    let failure = out
+        .chunks(BATCH_CHUNK)
+        .into_par_iter()
+        .filter_map(|mut rows| {
+            if rows.start > first_failure.load(Ordering::Relaxed) {
+                return None;
             }
-        }
-        Ok(())
+            let result = plan(&mut rows).err();
+            if let Some((i, _)) = result {
+                first_failure.fetch_min(i, Ordering::Relaxed);
+            }
+            result
+        })
+        .min_by_key(|(i, _)| *i);
+    if let Some((row, error)) = failure {
+        out.clear();
+        return Err(BatchError::Row { row, error });
     }
+    Ok(())
 }
 
 /// A batch's input rows: `n` hand poses and one object pose or one per row.
@@ -314,28 +322,7 @@ pub fn plan_batch(
     }
     let n_tips = planner.geometry().map_or(0, |g| g.fingertip_names().len());
     out.reset(poses.n, planner.n_outputs(), n_tips);
-    // Work items whose rows all lie past a known failure are skipped; the item holding the
-    // lowest failing row never is, so the reported row does not depend on scheduling.
-    let first_failure = AtomicUsize::new(usize::MAX);
-    let failure = out
-        .chunks(BATCH_CHUNK)
-        .into_par_iter()
-        .filter_map(|mut rows| {
-            if rows.start > first_failure.load(Ordering::Relaxed) {
-                return None;
-            }
-            let result = rows.plan(planner, &poses).err();
-            if let Some((i, _)) = result {
-                first_failure.fetch_min(i, Ordering::Relaxed);
-            }
-            result
-        })
-        .min_by_key(|(i, _)| *i);
-    if let Some((row, error)) = failure {
-        out.clear();
-        return Err(BatchError::Row { row, error });
-    }
-    Ok(())
+    plan_chunks(out, |rows| rows.plan(&poses, 1, |_| (0, planner)))
 }
 
 /// [`plan_batch`] across a catalogue: row `i` plans hand pose `i` against object pose `i` (or
@@ -376,26 +363,13 @@ pub fn plan_catalog_batch(
     };
     let n_tips = first.geometry().map_or(0, |g| g.fingertip_names().len());
     out.reset(poses.n, first.n_outputs(), n_tips);
-    let first_failure = AtomicUsize::new(usize::MAX);
-    let failure = out
-        .chunks(BATCH_CHUNK)
-        .into_par_iter()
-        .filter_map(|mut rows| {
-            if rows.start > first_failure.load(Ordering::Relaxed) {
-                return None;
-            }
-            let result = rows.plan_catalog(catalog, objects, &poses).err();
-            if let Some((i, _)) = result {
-                first_failure.fetch_min(i, Ordering::Relaxed);
-            }
-            result
-        })
-        .min_by_key(|(i, _)| *i);
-    if let Some((row, error)) = failure {
-        out.clear();
-        return Err(BatchError::Row { row, error });
-    }
-    Ok(())
+    // Every position was checked above.
+    let planners: Vec<&Planner> = (0..catalog.len())
+        .filter_map(|c| catalog.planner(c).map(|p| p.as_ref()))
+        .collect();
+    plan_chunks(out, |rows| {
+        rows.plan(&poses, planners.len(), |i| (objects[i], planners[objects[i]]))
+    })
 }
 
 /// Times [`Planner::plan`] on each row of `hand_poses` (row-major `(N, 7)`) against
