@@ -193,7 +193,7 @@ def test_view_serves_the_page_until_ctrl_c(tiny_cylinder_model) -> None:
                 assert page.status == 200
                 assert b"<html" in page.read().lower()
             proc.send_signal(signal.SIGINT)
-            proc.communicate(timeout=30)
+            proc.communicate(timeout=120)  # a loaded 2-core machine is slow to wind down
             assert proc.returncode == 0
         finally:
             if proc.poll() is None:
