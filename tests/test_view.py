@@ -180,9 +180,15 @@ def test_cli_errors_are_one_line(tiny_cylinder_model, tmp_path, capsys) -> None:
     assert "check --host" in _error_line(capsys)
 
 
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def test_view_serves_the_page_until_ctrl_c(tiny_cylinder_model) -> None:
     argv = [sys.executable, "-m", "graspgmm", "view", str(tiny_cylinder_model), "--port", "0"]
-    with subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
+    # Started with SIGINT ignored, as a script's background job is: Ctrl-C still stops it.
+    popen = dict(stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    with subprocess.Popen(argv, **popen, preexec_fn=_ignore_sigint) as proc:
         try:
             line = ""
             while "graspgmm view: serving" not in line:
@@ -193,7 +199,7 @@ def test_view_serves_the_page_until_ctrl_c(tiny_cylinder_model) -> None:
                 assert page.status == 200
                 assert b"<html" in page.read().lower()
             proc.send_signal(signal.SIGINT)
-            proc.communicate(timeout=120)  # a loaded 2-core machine is slow to wind down
+            proc.communicate(timeout=30)
             assert proc.returncode == 0
         finally:
             if proc.poll() is None:

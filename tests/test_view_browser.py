@@ -54,7 +54,7 @@ def page_url(tiny_cylinder_model):
                 assert line, proc.stderr.read()
             yield line.split(" at ")[1].split()[0]
             proc.send_signal(signal.SIGINT)
-            proc.communicate(timeout=120)  # a loaded 2-core machine is slow to wind down
+            proc.communicate(timeout=30)
             assert proc.returncode == 0
         finally:
             if proc.poll() is None:

@@ -41,10 +41,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """The ``graspgmm view`` handler: serves until Ctrl-C, then exits 0."""
+    import signal
     import time
 
     from graspgmm.view import GraspViewer
 
+    # Ctrl-C stops the server even when the parent started us with SIGINT ignored (a
+    # background job of a script, or a test runner some library left ignoring it).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     viewer = GraspViewer(args.model, port=args.port, host=args.host, sigma=args.sigma)
     try:
         print(f"graspgmm view: serving {args.model} at {viewer.url} (Ctrl-C to stop)", flush=True)
