@@ -336,7 +336,7 @@ def test_require_names_the_extra_and_the_pip_command(monkeypatch):
     require("bench", "scipy")  # only the modules named are checked
     with pytest.raises(KeyError):
         require("no-such-extra")
-    assert set(EXTRAS) == {"sim", "fit", "icub", "bench", "view"}
+    assert set(EXTRAS) == {"sim", "fit", "icub", "bench", "view", "ray"}
 
 
 _HEAVY = ("scipy", "sklearn", "pybullet", "trimesh", "matplotlib", "tqdm", "gmr")

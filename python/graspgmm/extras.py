@@ -8,6 +8,7 @@ and benchmark stacks are extras::
     pip install 'graspgmm[icub]'   # cyipopt, icub-models
     pip install 'graspgmm[bench]'  # gmr
     pip install 'graspgmm[view]'   # viser, trimesh, scipy: graspgmm view
+    pip install 'graspgmm[ray]'    # ray: graspgmm catalog on this machine or a cluster
     pip install 'graspgmm[all]'
 
 :func:`require` looks the modules up without importing them (``importlib.util.find_spec``), so
@@ -40,6 +41,8 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "bench": ("gmr", "scipy"),
     # The viewer hulls the link shapes with scipy (trimesh's hull needs it too).
     "view": ("viser", "trimesh", "scipy"),
+    # graspgmm catalog's tasks (graspgmm.parallel.ray_tasks).
+    "ray": ("ray",),
 }
 
 #: Import name -> distribution name, where they differ.
@@ -52,7 +55,7 @@ class MissingExtraError(ImportError):
     Attributes
     ----------
     extra : str
-        The extra that provides it (``sim``, ``fit``, ``icub``, ``bench``, ``view``).
+        The extra that provides it (``sim``, ``fit``, ``icub``, ``bench``, ``view``, ``ray``).
     missing : tuple of str
         The import names that were not found (``name`` is the first).
     """

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from graspgmm.errors import FittingError
+from graspgmm.parallel import map_unordered, using_ray
 
 __all__ = [
     "DEFAULT_K_RANGE",
@@ -115,6 +116,10 @@ def fit_gmm(
         warnings.simplefilter("ignore", ConvergenceWarning)
         gmm.fit(z)
     return gmm
+
+
+def _fit_on_worker(_state, task: tuple) -> tuple:
+    return _fit_task(task)
 
 
 def _fit_task(args: tuple) -> tuple:
@@ -252,7 +257,10 @@ def sweep(
         bar.update()
 
     try:
-        if workers <= 1:
+        if using_ray():  # each (K, fold) fit is a Ray task
+            for res in map_unordered(_fit_on_worker, tasks):
+                collect(res)
+        elif workers <= 1:
             for t in tasks:
                 collect(_fit_task(t))
         else:

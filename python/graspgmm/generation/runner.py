@@ -19,7 +19,6 @@ uninterrupted run. The parts folder is removed once the dataset is written.
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 import shutil
 import time
@@ -29,6 +28,7 @@ import numpy as np
 
 from graspgmm.dataset import FORMAT_VERSION, GraspDataset, timings_path
 from graspgmm.outputs import OutputPathError, check_dir, check_file, write_text
+from graspgmm.parallel import map_unordered
 
 __all__ = ["DEFAULT_CHUNK", "GenerationError", "check_outputs", "run"]
 
@@ -36,28 +36,24 @@ __all__ = ["DEFAULT_CHUNK", "GenerationError", "check_outputs", "run"]
 DEFAULT_CHUNK = 100
 GENERATOR_VERSION = "graspgmm-generation-1"
 
-_TASK = None  # the task in a worker process, set once by the pool initializer
-
 
 class GenerationError(ValueError):
     """Bad arguments to a generation run, or a parts folder from a different run."""
 
 
-def _init_worker(task) -> None:
-    global _TASK
-    _TASK = task
+def _task_state(task):
+    return task
 
 
-def _run_chunk(args: tuple) -> tuple[int, int, int]:
-    chunk, start, stop, seed, parts_dir, base_meta = args
-    task = _TASK
+def _run_chunk(task, args: tuple) -> tuple[int, int, GraspDataset]:
+    # The worker returns the part and this process writes it: on Ray, workers run on other
+    # machines than the parts folder.
+    chunk, start, stop, seed, base_meta = args
     records = []
     for i in range(start, stop):
         records.extend(task.evaluate(i, np.random.default_rng([seed, i])))
     meta = dict(base_meta, chunk=chunk, items=[start, stop])
-    ds = GraspDataset.from_records(records, meta, task.n_out, task.n_all)
-    ds.save(Path(parts_dir) / f"part-{chunk:06d}.npz")
-    return chunk, stop - start, len(records)
+    return chunk, stop - start, GraspDataset.from_records(records, meta, task.n_out, task.n_all)
 
 
 def check_outputs(out_path: str | os.PathLike) -> Path:
@@ -103,7 +99,8 @@ def run(
     seed : int
         Run seed, >= 0.
     workers : int, optional
-        Worker processes (default: all cores). 1 runs in this process.
+        Worker processes (default: all cores). 1 runs in this process; inside
+        :func:`graspgmm.parallel.ray_tasks` the chunks are Ray tasks.
     chunk_size : int
         Items per part file.
     progress : bool
@@ -157,7 +154,7 @@ def run(
             done_items += b - a
             found += len(GraspDataset.load(part))
         else:
-            todo.append((c, a, b, int(seed), str(parts_dir), base_meta))
+            todo.append((c, a, b, int(seed), base_meta))
 
     bar = tqdm(
         total=n_items,
@@ -178,18 +175,10 @@ def run(
         bar.update(n_done)
 
     try:
-        if todo and workers == 1:
-            _init_worker(task)
-            for args in todo:
-                _, n_done, n_found = _run_chunk(args)
-                advance(n_done, n_found)
-        elif todo:
-            ctx = mp.get_context("spawn")  # PyBullet clients must not be forked
-            with ctx.Pool(
-                min(workers, len(todo)), initializer=_init_worker, initargs=(task,)
-            ) as pool:
-                for _, n_done, n_found in pool.imap_unordered(_run_chunk, todo):
-                    advance(n_done, n_found)
+        chunks = map_unordered(_run_chunk, todo, workers=workers, setup=_task_state, setup_arg=task)
+        for chunk, n_done, part in chunks:
+            part.save(parts_dir / f"part-{chunk:06d}.npz")
+            advance(n_done, len(part))
     finally:
         bar.close()
 

@@ -6,14 +6,13 @@
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
 import sys
 from dataclasses import dataclass
 
 import numpy as np
 
 from graspgmm import quality
+from graspgmm.parallel import in_process, map_unordered
 from graspgmm.scenario import ExecutorSpec
 from graspgmm.sim.lift import LiftTest
 
@@ -194,6 +193,13 @@ class Executor:
             self._lift = LiftTest(self.scene, self.spec, mass=self.spec.lift_mass)
         return self._lift
 
+    def close(self) -> None:
+        """Disconnect the physics clients of the scene and the lift test."""
+        if self._lift is not None:
+            self._lift.close()
+            self._lift = None
+        self.scene.close()
+
     def execute(
         self, pose: np.ndarray, outputs: np.ndarray, lift: bool = False
     ) -> tuple[dict, np.ndarray]:
@@ -264,19 +270,9 @@ class Executor:
         return np.array(rows, dtype=float).reshape(len(poses), -1)
 
 
-_EXECUTOR: Executor | None = None
-
-
-def _init_worker(spec: ExecutorSpec) -> None:
-    global _EXECUTOR
-    # Workers print nothing of their own; PyBullet's C banner must not reach a --json stdout.
-    os.dup2(2, 1)
-    _EXECUTOR = Executor(spec)
-
-
-def _run_chunk(args: tuple) -> tuple[int, np.ndarray]:
+def _run_chunk(executor: Executor, args: tuple) -> tuple[int, np.ndarray]:
     start, poses, outputs, lift = args
-    return start, _EXECUTOR.execute_many(poses, outputs, lift)
+    return start, executor.execute_many(poses, outputs, lift)
 
 
 def execute_all(
@@ -307,19 +303,16 @@ def execute_all(
     out: list[np.ndarray | None] = [None] * len(chunks)
     bar = tqdm(total=n, desc=desc, unit="grasp", disable=not progress, file=sys.stderr)
     try:
-        if workers == 1:
-            ex = executor or Executor(spec)
+        if executor is not None and in_process(workers):
             for k, (_a, p, o, lf) in enumerate(chunks):
-                out[k] = ex.execute_many(p, o, lf)
+                out[k] = executor.execute_many(p, o, lf)
                 bar.update(len(p))
         else:
-            ctx = mp.get_context("spawn")  # PyBullet clients must not be forked
-            with ctx.Pool(
-                min(workers, len(chunks)), initializer=_init_worker, initargs=(spec,)
-            ) as pool:
-                for a, rows in pool.imap_unordered(_run_chunk, chunks):
-                    out[a // _CHUNK] = rows
-                    bar.update(len(rows))
+            for a, rows in map_unordered(
+                _run_chunk, chunks, workers=workers, setup=Executor, setup_arg=spec
+            ):
+                out[a // _CHUNK] = rows
+                bar.update(len(rows))
     finally:
         bar.close()
     return np.concatenate(out, axis=0)
