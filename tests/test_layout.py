@@ -23,7 +23,7 @@ FLOORS = (
         "graspgmm.outputs",
         "graspgmm.poses",
     ),
-    ("graspgmm.console", "graspgmm.errors", "graspgmm.synthetic"),
+    ("graspgmm.console", "graspgmm.errors", "graspgmm.parallel", "graspgmm.synthetic"),
     ("graspgmm.hands", "graspgmm.objects", "graspgmm.superquadric", "graspgmm.quality"),
     ("graspgmm.dataset", "graspgmm.geometry"),
     ("graspgmm.scenario",),
@@ -33,6 +33,7 @@ FLOORS = (
     ("graspgmm.pipeline",),
     (
         "graspgmm.table",
+        "graspgmm.catalog",
         "graspgmm.demo",
         "graspgmm.moving",
         "graspgmm.moving_media",

@@ -26,7 +26,7 @@ __all__ = ["COMMANDS", "build_parser", "main", "user_error", "version"]
 #: The subcommands, in ``--help`` order: each a module of :mod:`graspgmm.commands` with
 #: ``HELP``, ``NEEDS`` (the extras it needs whatever its options), ``add_arguments(parser)``
 #: and ``run(args) -> int``.
-COMMANDS = ("generate", "fit", "evaluate", "demo", "view", "table", "bench", "loop")
+COMMANDS = ("generate", "fit", "evaluate", "demo", "view", "table", "catalog", "bench", "loop")
 
 
 def _command(name: str):
