@@ -93,6 +93,11 @@ def test_table_end_to_end_resume_and_damage(tmp_path, capsys):
     assert fit["fit"]["lift_pruning"] == lifted["rounds"]
     assert fit["fit"].get("sigma_pruned") == model["metadata"].get("sigma_pruned")
     assert fit["fit"]["sigma"] == model["metadata"]["planner_sigma"]
+    # The fit's profile: each phase that ran, their sum within the step's wall time.
+    phases = fit["fit"]["seconds_by_phase"]
+    assert {"sweep", "k_success", "k_sigma", "landing", "lift"} <= set(phases)
+    assert all(v >= 0 for v in phases.values()) and sum(phases.values()) <= fit["seconds"]
+    assert "seconds_by_phase" not in json.dumps(model["metadata"])
     assert lifted["rounds"][0]["components"] == summary["components"] + len(
         lifted["rounds"][0]["dropped"]
     )

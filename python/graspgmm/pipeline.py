@@ -516,7 +516,10 @@ def fit(data: Path, out: Path, settings: FitSettings) -> tuple[dict, object]:
     if len(ds) == 0:
         raise PipelineError(f"{data} holds no grasps; generate more candidates")
     success = settings.components == "success"
+    t0 = time.perf_counter()
     result = fit_sweep(ds, data, settings)
+    # Wall time per phase: a profile for the manifest, never in the model.
+    phases = {"sweep": time.perf_counter() - t0}
     info: dict = {"k": int(result.k), "rule": result.rule}
     model = result.model
     if success:
@@ -536,6 +539,7 @@ def fit(data: Path, out: Path, settings: FitSettings) -> tuple[dict, object]:
             sigma=settings.sigma,
             progress=settings.progress,
             validate=settings.validate,
+            timings=phases,
         )
         md = model.metadata
         info = {"k": int(k), "rule": "success", "k_auto": int(result.k)}
@@ -554,6 +558,7 @@ def fit(data: Path, out: Path, settings: FitSettings) -> tuple[dict, object]:
             if "sigma_pruned" in md:
                 info["sigma_pruned"] = md["sigma_pruned"]
     if settings.trust_samples:
+        t0 = time.perf_counter()
         model, _ = trust_radii(
             model,
             data,
@@ -564,7 +569,9 @@ def fit(data: Path, out: Path, settings: FitSettings) -> tuple[dict, object]:
             progress=settings.progress,
         )
         info["trust_radii"] = model.metadata["component_sigma"]
+        phases["trust_radii"] = time.perf_counter() - t0
     info["encoding"] = result.encoding
+    info["seconds_by_phase"] = {k: round(v, 3) for k, v in phases.items()}
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.stem}.{os.getpid()}.tmp.json")
     model.save(tmp)

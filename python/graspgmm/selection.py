@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+import time
 
 import numpy as np
 
@@ -299,6 +300,7 @@ def fit_model_by_success(
     lift_queries: int = 0,
     lift_min_hold: float | None = None,
     lift_rounds: int | None = None,
+    timings: dict | None = None,
     **kwargs,
 ) -> tuple:
     """Choose K of a sweep by :func:`success_scores`, then K and σ together among the best K by
@@ -330,6 +332,10 @@ def fit_model_by_success(
     lift_rounds : int or None
         The lift pruning's most rounds (each with fresh queries, run only while the previous
         one dropped components); None (default): the hand's, :func:`lift_rounds_for`.
+    timings : dict, optional
+        Filled with the wall time (s) of each phase that ran: ``k_success``, ``k_sigma``,
+        ``landing``, ``lift``, ``sigma_again`` (a profile; never stored in the model, whose
+        bytes depend on the inputs alone).
     **kwargs
         Passed to :func:`success_scores` (``ks``, ``validate`` and the options of
         :func:`planned_success`; K is scored at ``sigma``, by default 1).
@@ -346,11 +352,21 @@ def fit_model_by_success(
         raise EvaluationError("choosing K by success needs a sweep, not an explicit K")
     for key in ("planner_sigma", "sigma_success", "k_sigma"):
         fit_result.base_metadata.pop(key, None)
+    timings = {} if timings is None else timings
+    clock = [time.perf_counter()]
+
+    def lap(phase: str) -> None:
+        now = time.perf_counter()
+        timings[phase] = now - clock[0]
+        clock[0] = now
+
     scores = success_scores(fit_result, dataset_path, **kwargs)
     k = choose_k(fit_result.sweep, "scores", scores=scores)
+    lap("k_success")
     if sigmas is not None:
         opts = {k_: v for k_, v in kwargs.items() if k_ not in ("ks", "validate", "sigma")}
         k, _, _ = choose_k_and_sigma(fit_result, dataset_path, scores, sigmas, **opts)
+        lap("k_sigma")
     sig = inspect.signature(planned_success).parameters
     fit_result.base_metadata["k_success"] = {
         "queries": int(kwargs.get("queries", sig["queries"].default)),
@@ -374,6 +390,7 @@ def fit_model_by_success(
         model, _ = prune_by_landing(
             model, dataset_path, queries=landing_queries, seed=LANDING_SEED + offset, **opts
         )
+        lap("landing")
     if lift_queries:
         model, _ = prune_by_lift(
             model,
@@ -384,6 +401,7 @@ def fit_model_by_success(
             rounds=lift_rounds,
             **opts,
         )
+        lap("lift")
     if sigmas is not None and model.n_components < exported:
         model, _ = rechoose_sigma(
             model,
@@ -393,6 +411,7 @@ def fit_model_by_success(
             seed=int(kwargs.get("seed", SUCCESS_SEED)),
             **opts,
         )
+        lap("sigma_again")
     return k, scores, model
 
 
