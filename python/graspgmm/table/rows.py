@@ -12,6 +12,7 @@ __all__ = [
     "GRIPPERS",
     "GRIPPER_GRASPIT_OBJECTS",
     "GRIPPER_OBJECTS",
+    "GRIPPER_SIZES",
     "GROUPS",
     "ROWS",
     "Row",
@@ -69,6 +70,10 @@ class Row:
 GRIPPERS = ("panda", "pr2")
 GRIPPER_OBJECTS = (("ashtray", 12000), ("shoe", 15000), ("joystick", 12000), ("airplane", 15000))
 GRIPPER_GRASPIT_OBJECTS = (("ashtray.stl", 12000), ("shoe.stl", 15000), ("airplane_p51.stl", 15000))
+#: Rows that need more candidates than their object's default. The PR2's jaws close in force
+#: closure on under 1% of the P-51's candidates. 15,000 candidates gave 115 grasps, and one
+#: validated component whose grasp slipped in the lift test; 40,000 give 290 grasps.
+GRIPPER_SIZES = {("pr2", "airplane_p51.stl"): 40000}
 
 #: Table I's six rows on the built-in objects, the Barrett rows on the GraspIt! originals, then
 #: the grippers' rows.
@@ -94,7 +99,14 @@ ROWS: dict[str, Row] = {
             for obj, size in GRIPPER_OBJECTS
         ),
         *(
-            Row(f"{hand}_graspit_{Path(obj).stem}", hand, obj, size, None, True)
+            Row(
+                f"{hand}_graspit_{Path(obj).stem}",
+                hand,
+                obj,
+                GRIPPER_SIZES.get((hand, obj), size),
+                None,
+                True,
+            )
             for hand in GRIPPERS
             for obj, size in GRIPPER_GRASPIT_OBJECTS
         ),
