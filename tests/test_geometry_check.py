@@ -4,6 +4,8 @@ PyBullet's own link frames for the forward kinematics, and PyBullet's closest-po
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pybullet as pb
 import pytest
@@ -190,6 +192,37 @@ def test_geometry_round_trips_and_bad_geometry_names_the_field(barrett_cylinder,
         graspgmm.Planner(model, max_attempts=0)
     with pytest.raises(graspgmm.GraspGmmError):
         graspgmm.Planner(model, backoff_steps=9)
+
+
+def test_hulls_from_the_files_triangles_check_as_the_cores_own_hulls(barrett_cylinder):
+    # The exporter's triangles (qhull's, through trimesh) skip the core's hull search on load;
+    # the placements' clearances equal those of hulls the core builds from the same points.
+    hand, obj, model = barrett_cylinder
+    g = model.geometry
+    assert all(g["object"]["triangles"]) and any(
+        link.get("triangles") for link in g["hand"]["links"]
+    )
+    bare = copy.deepcopy(g)
+    for entry in [bare["object"], *bare["hand"]["links"]]:
+        entry.pop("triangles", None)
+    given, built = graspgmm.Planner(model), graspgmm.Planner(model.with_geometry(bare))
+    lo, hi = hand.output_limits()
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        palm = np.r_[obj.center_of_mass + rng.uniform(-0.12, 0.12, 3), rng.normal(size=4)]
+        palm[3:] /= np.linalg.norm(palm[3:])
+        out = rng.uniform(lo, hi)
+        (a, tips_a), (b, tips_b) = (
+            given.check_placement(palm, out),
+            built.check_placement(palm, out),
+        )
+        assert a == pytest.approx(b, abs=1e-12) and np.allclose(tips_a, tips_b, atol=1e-12)
+    # A triangle turned over is refused, naming it.
+    g = model.geometry
+    t = g["object"]["triangles"][0]
+    t[0] = [t[0][0], t[0][2], t[0][1]]
+    with pytest.raises(graspgmm.ModelError, match=r"geometry\.object\.triangles\[0\]"):
+        model.with_geometry(g)
 
 
 def test_narrow_phase_budget_bounds_the_check_and_never_claims_free(barrett_cylinder):

@@ -493,6 +493,22 @@ _HAND_KEYS = {"name", "root_in_palm", "links", "joints", "fingertips"}
 _JOINT_KEYS = {"name", "kind", "parent", "child", "origin", "axis", "lower", "upper", "value"}
 
 
+def _check_triangles(entry: dict) -> None:
+    """Each hull's triangles enclose what scipy's hull of its points does: the volume by the
+    divergence theorem, V = Σ a · (b × c) / 6 over outward triangles, equals qhull's."""
+    if "triangles" not in entry:
+        return
+    assert len(entry["triangles"]) == len(entry["hulls"])
+    for pts, tris in zip(entry["hulls"], entry["triangles"], strict=True):
+        if not tris:
+            continue
+        p, t = np.asarray(pts), np.asarray(tris)
+        assert t.shape == (2 * len(p) - 4, 3) and set(t.ravel()) == set(range(len(p)))
+        a, b, c = p[t[:, 0]], p[t[:, 1]], p[t[:, 2]]
+        volume = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6
+        assert volume == pytest.approx(ConvexHull(p).volume, rel=1e-9)
+
+
 def test_dict_is_plain_json_with_the_documented_fields(exported):
     hand, geom = exported
     text = json.dumps(geom, allow_nan=False)
@@ -502,10 +518,11 @@ def test_dict_is_plain_json_with_the_documented_fields(exported):
     assert set(h) == _HAND_KEYS and h["name"] == hand.name
     assert len(h["root_in_palm"]) == 7
     for link in h["links"]:
-        assert set(link) == {"name", "hulls"}
+        assert set(link) <= {"name", "hulls", "triangles"} and "hulls" in link
         for hull in link["hulls"]:
             assert len(hull) >= 4 and all(len(p) == 3 for p in hull)
             assert ConvexHull(np.asarray(hull)).volume > 0
+        _check_triangles(link)
     for j in h["joints"]:
         assert set(j) == _JOINT_KEYS
         assert j["kind"] in ("revolute", "prismatic", "fixed")
@@ -514,7 +531,9 @@ def test_dict_is_plain_json_with_the_documented_fields(exported):
         assert set(v) in ({"output"}, {"constant"}, {"follow", "ratio", "offset"})
     for tip in h["fingertips"]:
         assert set(tip) == {"name", "link", "point"} and len(tip["point"]) == 3
-    assert set(geom["object"]) == {"name", "hulls"} and geom["object"]["name"] == "sphere"
+    assert set(geom["object"]) == {"name", "hulls", "triangles"}
+    assert geom["object"]["name"] == "sphere"
+    _check_triangles(geom["object"])
     # repeatable bit for bit
     again = geometry.export_geometry(hand, load_object("sphere"))
     assert json.dumps(again) == text

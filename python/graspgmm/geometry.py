@@ -185,6 +185,48 @@ def _thin_hull(points: np.ndarray, keep: np.ndarray, max_vertices: int) -> np.nd
     return np.asarray(trimesh.convex.convex_hull(points[sorted(chosen)]).vertices)
 
 
+def _surface(points: np.ndarray) -> tuple[list, list]:
+    """A hull as the file stores it: its vertices and outward triangles of them.
+
+    The core checks the triangles on load (closed, wound one way, every vertex on or behind
+    every triangle's plane) and builds parry's hull from them instead of searching for it. When
+    qhull's triangulation has a sliver or a vertex a hair in front of a triangle (tighter than
+    the core's tolerances), the points go out as they are with no triangles ([]), and the core
+    builds that hull itself.
+
+    Returns
+    -------
+    points : list, shape (V, 3)
+    triangles : list, shape (2V − 4, 3) or empty
+    """
+    hull = trimesh.convex.convex_hull(np.asarray(points, dtype=float))
+    v = np.asarray(hull.vertices, dtype=float)
+    f = np.asarray(hull.faces, dtype=np.int64)
+    extent = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+    a = v[f[:, 0]]
+    normal = np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a)
+    area2 = np.linalg.norm(normal, axis=1)
+    # Euler's formula for a closed triangulated sphere, F = 2V − 4, and no sliver.
+    if len(f) != 2 * len(v) - 4 or area2.min() <= 1e-9 * extent**2:
+        return _floats(points), []
+    normal /= area2[:, None]
+    # Signed height of every vertex over every triangle's plane: n_f · (v − a_f) ≤ 0.
+    front = v @ normal.T - np.einsum("fi,fi->f", normal, a)
+    if front.max() > 1e-10 * extent:
+        return _floats(points), []
+    return _floats(v), f.tolist()
+
+
+def _hull_entries(hulls: list[np.ndarray]) -> dict:
+    """``{"hulls": [...], "triangles": [...]}`` for a link or the object (no ``triangles`` key
+    when no hull has them)."""
+    surfaces = [_surface(h) for h in hulls]
+    entry: dict = {"hulls": [p for p, _ in surfaces]}
+    if any(t for _, t in surfaces):
+        entry["triangles"] = [t for _, t in surfaces]
+    return entry
+
+
 def _mesh_hull_points(filename, scale: np.ndarray) -> np.ndarray:
     """Vertices of the convex hull of a mesh file, scaled, in the mesh frame; (V, 3)."""
     try:
@@ -351,8 +393,9 @@ def _joint_entries(hand: Hand, tree: KinematicTree, link_index: dict, joints: li
 # ---------------------------------------------------------------- object
 
 
-def _object_hulls(obj: GraspObject, decomposition_cache, max_vertices: int) -> list[list]:
-    """The object's hulls: its convex hull when it is convex, else CoACD's parts.
+def _object_hulls(obj: GraspObject, decomposition_cache, max_vertices: int) -> dict:
+    """The object's hulls (:func:`_hull_entries`): its convex hull when it is convex, else
+    CoACD's parts.
 
     Each hull with more than ``max_vertices`` vertices is thinned to at most that many
     (:func:`_thin_hull`, nothing kept); smaller ones are written as they are.
@@ -365,9 +408,9 @@ def _object_hulls(obj: GraspObject, decomposition_cache, max_vertices: int) -> l
         parts = convex_decomposition(obj, cache_dir=decomposition_cache)
         hulls = [np.asarray(p.vertices, dtype=float) for p in parts]
     no_keep = np.empty((0, 3))
-    return [
-        _floats(_thin_hull(h, no_keep, max_vertices) if len(h) > max_vertices else h) for h in hulls
-    ]
+    return _hull_entries(
+        [_thin_hull(h, no_keep, max_vertices) if len(h) > max_vertices else h for h in hulls]
+    )
 
 
 # ---------------------------------------------------------------- public API
@@ -408,6 +451,9 @@ def export_geometry(
         value of :meth:`Hand.pregrasp_joints` (fixed joints 0), so that the joint vector the
         file describes is ``hand.pregrasp_joints(outputs)``. Object hulls: the convex hull
         or CoACD's parts, each thinned to at most ``max_object_hull_vertices`` vertices.
+        Each hull is written as its vertices, with its outward triangles under
+        ``triangles`` when qhull's triangulation passes the core's checks (the core then
+        skips its own hull search on load).
 
     Raises
     ------
@@ -448,8 +494,8 @@ def export_geometry(
         for pts in collisions.get(name, []):
             if len(pts) > MAX_MESH_HULL_VERTICES:
                 pts = _thin_hull(pts, keep, MAX_MESH_HULL_VERTICES)
-            hulls.append(_floats(pts))
-        link_entries.append({"name": name, "hulls": hulls})
+            hulls.append(pts)
+        link_entries.append({"name": name, **_hull_entries(hulls)})
 
     # Palm pose in the root frame at the zero configuration, as the PyBullet scene measures it.
     t_root_palmlink = tree.link_transforms(np.zeros(len(tree.joint_names)))[
@@ -469,6 +515,6 @@ def export_geometry(
         },
         "object": {
             "name": obj.name,
-            "hulls": _object_hulls(obj, decomposition_cache, int(cap)),
+            **_object_hulls(obj, decomposition_cache, int(cap)),
         },
     }

@@ -47,10 +47,11 @@ pub struct CatalogWorkspace {
 }
 
 impl CatalogWorkspace {
-    /// Scratch memory for every planner of `catalog`.
+    /// Scratch memory for every planner of `catalog`, made on rayon's thread pool (each
+    /// workspace warms up its collision solver: 0.1 s for 1,000 objects on one core).
     pub fn new(catalog: &CatalogPlanner) -> Self {
         Self {
-            workspaces: catalog.planners.iter().map(|p| Workspace::new(p)).collect(),
+            workspaces: catalog.planners.par_iter().map(|p| Workspace::new(p)).collect(),
             last: 0,
         }
     }

@@ -315,7 +315,11 @@ impl HandObjectGeometry {
             for (k, pts) in l.hulls.iter().enumerate() {
                 link_hulls.push((
                     i,
-                    Hull::new(&format!("geometry.hand.links[{i}].hulls[{k}]"), pts)?,
+                    Hull::new(
+                        &format!("geometry.hand.links[{i}].hulls[{k}]"),
+                        pts,
+                        l.triangles.get(k).filter(|t| !t.is_empty()).map(Vec::as_slice),
+                    )?,
                 ));
             }
         }
@@ -324,7 +328,15 @@ impl HandObjectGeometry {
             .hulls
             .iter()
             .enumerate()
-            .map(|(k, pts)| Hull::new(&format!("geometry.object.hulls[{k}]"), pts))
+            .map(|(k, pts)| {
+                let tris = spec
+                    .object
+                    .triangles
+                    .get(k)
+                    .filter(|t| !t.is_empty())
+                    .map(Vec::as_slice);
+                Hull::new(&format!("geometry.object.hulls[{k}]"), pts, tris)
+            })
             .collect::<Result<Vec<_>, _>>()?;
         let (mut lo, mut hi) = (Vector::splat(f64::INFINITY), Vector::splat(f64::NEG_INFINITY));
         for o in &object {
@@ -652,8 +664,13 @@ mod tests {
         let mut intersecting = 0;
         let mut levels = [0usize; 4];
         for _ in 0..3000 {
-            let link = Hull::new("link", &ellipsoid_points(&mut rng, 80, [0.03, 0.02, 0.025])).unwrap();
-            let object = Hull::new("object", &ellipsoid_points(&mut rng, 160, [0.05, 0.03, 0.04])).unwrap();
+            let link = Hull::new("link", &ellipsoid_points(&mut rng, 80, [0.03, 0.02, 0.025]), None).unwrap();
+            let object = Hull::new(
+                "object",
+                &ellipsoid_points(&mut rng, 160, [0.05, 0.03, 0.04]),
+                None,
+            )
+            .unwrap();
             // The link's centre within 7 cm of the object's: separated, grazing and deep pairs.
             let q = [rng.normal(), rng.normal(), rng.normal(), rng.normal()];
             let pose = Pose::from_parts(

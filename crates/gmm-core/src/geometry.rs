@@ -46,6 +46,11 @@ pub struct LinkSpec {
     /// cannot touch the object.
     #[serde(default)]
     pub hulls: Vec<Vec<[f64; 3]>>,
+    /// Optional: each hull's surface as outward triangles of point indices, one list per hull
+    /// (no lists, or an empty one: the planner builds that hull itself). Checked on load; it
+    /// saves the compile the hull search, most of a model's load time.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub triangles: Vec<Vec<[u32; 3]>>,
 }
 
 /// How a joint moves its child.
@@ -188,6 +193,9 @@ pub struct ObjectSpec {
     pub name: String,
     /// Convex hulls in the object frame, at least one, each at least 4 points spanning a volume.
     pub hulls: Vec<Vec<[f64; 3]>>,
+    /// Optional: each hull's outward triangles, as for [`LinkSpec::triangles`].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub triangles: Vec<Vec<[u32; 3]>>,
 }
 
 fn err(field: impl Into<String>, reason: impl Into<String>) -> ModelError {
@@ -232,7 +240,9 @@ fn check_pose(field: &str, p: &mut [f64; 7]) -> Result<(), ModelError> {
     Ok(())
 }
 
-/// A hull needs four points that span a volume: parry's hull builder says whether they do.
+/// A hull needs four points that span a volume. Only the span is tested here: building the hull
+/// took half of a model's load time, and the planner's compile builds it once (and reports the
+/// rare point set that passes this test but that parry's builder still rejects).
 fn check_hull(field: &str, pts: &[[f64; 3]]) -> Result<(), ModelError> {
     if pts.len() < 4 {
         return Err(err(
@@ -243,8 +253,33 @@ fn check_hull(field: &str, pts: &[[f64; 3]]) -> Result<(), ModelError> {
     for p in pts {
         finite(field, p)?;
     }
-    if crate::hull::convex_hull(pts).is_none() {
+    if !crate::hull::points_span_volume(pts) {
         return Err(err(field, "the points are coplanar or degenerate (no volume)"));
+    }
+    Ok(())
+}
+
+/// A link's or the object's hulls and their optional triangles (`field` is the owner's path).
+fn check_hulls(field: &str, hulls: &[Vec<[f64; 3]>], triangles: &[Vec<[u32; 3]>]) -> Result<(), ModelError> {
+    for (j, hull) in hulls.iter().enumerate() {
+        check_hull(&format!("{field}.hulls[{j}]"), hull)?;
+    }
+    if triangles.is_empty() {
+        return Ok(());
+    }
+    if triangles.len() != hulls.len() {
+        return Err(err(
+            format!("{field}.triangles"),
+            format!("{} lists for {} hulls", triangles.len(), hulls.len()),
+        ));
+    }
+    for (j, (hull, tris)) in hulls
+        .iter()
+        .zip(triangles)
+        .enumerate()
+        .filter(|(_, (_, t))| !t.is_empty())
+    {
+        crate::hull::check_triangles(hull, tris).map_err(|r| err(format!("{field}.triangles[{j}]"), r))?;
     }
     Ok(())
 }
@@ -286,9 +321,8 @@ impl GeometrySpec {
             return Err(err("geometry.hand.links", "needs at least the root link"));
         }
         for (i, l) in h.links.iter().enumerate() {
-            for (j, hull) in l.hulls.iter().enumerate() {
-                check_hull(&format!("geometry.hand.links[{i}].hulls[{j}]"), hull)?;
-            }
+            let field = format!("geometry.hand.links[{i}]");
+            check_hulls(&field, &l.hulls, &l.triangles)?;
         }
         if h.joints.len() != nl - 1 {
             return Err(err(
@@ -365,9 +399,7 @@ impl GeometrySpec {
         if self.object.hulls.is_empty() {
             return Err(err("geometry.object.hulls", "needs at least one hull"));
         }
-        for (j, hull) in self.object.hulls.iter().enumerate() {
-            check_hull(&format!("geometry.object.hulls[{j}]"), hull)?;
-        }
+        check_hulls("geometry.object", &self.object.hulls, &self.object.triangles)?;
         Ok(())
     }
 }
@@ -399,10 +431,12 @@ pub(crate) mod fixtures {
                     LinkSpec {
                         name: "palm".into(),
                         hulls: vec![cube([0.0; 3], 0.01)],
+                        triangles: vec![],
                     },
                     LinkSpec {
                         name: "tip".into(),
                         hulls: vec![cube([0.05, 0.0, 0.0], 0.005)],
+                        triangles: vec![],
                     },
                 ],
                 joints: vec![JointSpec {
@@ -425,6 +459,7 @@ pub(crate) mod fixtures {
             object: ObjectSpec {
                 name: "cube".into(),
                 hulls: vec![cube([0.0, 0.0, 0.1], 0.05)],
+                triangles: vec![],
             },
         }
     }
@@ -433,6 +468,38 @@ pub(crate) mod fixtures {
 #[cfg(test)]
 mod tests {
     use super::fixtures::toy_spec;
+
+    #[test]
+    fn triangles_must_match_their_hulls() {
+        let mut s = toy_spec();
+        s.object.triangles = vec![vec![]; 2];
+        let e = s.validate(1, None).unwrap_err().to_string();
+        assert!(
+            e.contains("geometry.object.triangles") && e.contains("2 lists for 1 hulls"),
+            "{e}"
+        );
+        // A cube's 12 outward triangles, then one of them turned over.
+        let cube = [
+            [0, 1, 2],
+            [1, 3, 2],
+            [4, 6, 5],
+            [5, 6, 7],
+            [0, 4, 1],
+            [1, 4, 5],
+            [2, 3, 6],
+            [3, 7, 6],
+            [0, 2, 4],
+            [2, 6, 4],
+            [1, 5, 3],
+            [3, 5, 7],
+        ];
+        let mut s = toy_spec();
+        s.hand.links[1].triangles = vec![cube.to_vec()];
+        s.validate(1, None).unwrap();
+        s.hand.links[1].triangles[0][4] = [0, 1, 4];
+        let e = s.validate(1, None).unwrap_err().to_string();
+        assert!(e.contains("geometry.hand.links[1].triangles[0]"), "{e}");
+    }
 
     #[test]
     fn degenerate_hull_is_an_error() {

@@ -33,6 +33,87 @@ fn spans_volume(v: &[Vector]) -> bool {
     h > 1e-9 * ab
 }
 
+/// Whether the points span a volume ([`spans_volume`]); the cheap test a model's validation runs,
+/// leaving the hull itself to the one compile that needs it.
+pub(crate) fn points_span_volume(pts: &[[f64; 3]]) -> bool {
+    let v: Vec<Vector> = pts.iter().map(|p| Vector::new(p[0], p[1], p[2])).collect();
+    spans_volume(&v)
+}
+
+/// Checks a hull's triangles from a model file against its points: every index in range, every
+/// point a vertex, a closed surface wound one way (each directed edge once, its reverse once),
+/// no triangle of zero area, and every point on or behind every triangle's plane (within 1e-9
+/// of the extent), which makes the surface convex and outward. `O(triangles · points)`.
+pub(crate) fn check_triangles(pts: &[[f64; 3]], tris: &[[u32; 3]]) -> Result<(), String> {
+    let n = pts.len();
+    let v: Vec<Vector> = pts.iter().map(|p| Vector::new(p[0], p[1], p[2])).collect();
+    // Euler's formula for a closed triangulated sphere: F = 2V − 4.
+    if tris.len() != 2 * n.saturating_sub(2) {
+        return Err(format!(
+            "{} points need {} triangles on a closed hull, found {}",
+            n,
+            2 * n.saturating_sub(2),
+            tris.len()
+        ));
+    }
+    let mut used = vec![false; n];
+    let mut edges = Vec::with_capacity(3 * tris.len());
+    for (t, tri) in tris.iter().enumerate() {
+        if let Some(&i) = tri.iter().find(|&&i| i as usize >= n) {
+            return Err(format!("triangle {t} names point {i} of {n}"));
+        }
+        for k in 0..3 {
+            used[tri[k] as usize] = true;
+            edges.push((tri[k], tri[(k + 1) % 3]));
+        }
+    }
+    if let Some(i) = used.iter().position(|u| !u) {
+        return Err(format!("point {i} is on no triangle"));
+    }
+    edges.sort_unstable();
+    if edges.windows(2).any(|w| w[0] == w[1]) {
+        return Err("an edge is wound the same way twice (not a closed surface wound one way)".into());
+    }
+    if edges.iter().any(|&(a, b)| edges.binary_search(&(b, a)).is_err()) {
+        return Err("an edge has no reverse (the surface is open or wound both ways)".into());
+    }
+    let (lo, hi) = v.iter().fold((v[0], v[0]), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+    let extent = (hi - lo).length();
+    // Coordinates in three columns, so that the height scan below vectorizes.
+    let (xs, ys, zs): (Vec<f64>, Vec<f64>, Vec<f64>) = pts.iter().map(|p| (p[0], p[1], p[2])).collect();
+    for (t, tri) in tris.iter().enumerate() {
+        let [a, b, c] = tri.map(|i| v[i as usize]);
+        let normal = (b - a).cross(c - a);
+        let area2 = normal.length();
+        if area2 <= 1e-12 * extent * extent {
+            return Err(format!("triangle {t} has no area"));
+        }
+        let normal = normal / area2;
+        // Highest point over the triangle's plane: max_p n·p − n·a.
+        let top = xs
+            .iter()
+            .zip(&ys)
+            .zip(&zs)
+            .map(|((x, y), z)| normal.x * x + normal.y * y + normal.z * z)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if top - normal.dot(a) > 1e-9 * extent {
+            return Err(format!(
+                "a point lies in front of triangle {t} (the hull is not convex, or the triangle faces inward)"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// parry's hull from checked triangles ([`check_triangles`]): the adjacency only, no hull search.
+fn hull_from_triangles(pts: &[[f64; 3]], tris: &[[u32; 3]]) -> Option<ConvexPolyhedron> {
+    let v: Vec<Vector> = pts.iter().map(|p| Vector::new(p[0], p[1], p[2])).collect();
+    // As for the hull builder: parry asserts on some meshes; a model file must not panic.
+    std::panic::catch_unwind(|| ConvexPolyhedron::from_convex_mesh(v, tris))
+        .ok()
+        .flatten()
+}
+
 /// parry's convex hull of a point set; `None` when the points span no volume.
 pub(crate) fn convex_hull(pts: &[[f64; 3]]) -> Option<ConvexPolyhedron> {
     let v: Vec<Vector> = pts.iter().map(|p| Vector::new(p[0], p[1], p[2])).collect();
@@ -81,21 +162,43 @@ impl ClimbingHull {
     pub(crate) fn new(hull: &ConvexPolyhedron) -> Self {
         let points = hull.points().to_vec();
         let n = points.len();
-        let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
-        for e in hull.edges() {
-            let [a, b] = e.vertices;
-            if (a as usize) < n && (b as usize) < n && a != b {
-                adj[a as usize].push(b);
-                adj[b as usize].push(a);
-            }
+        // The edge list in compressed rows, sorted and deduplicated per vertex: one count pass,
+        // one fill pass, no per-vertex vectors (this runs for every hull of every model loaded).
+        let edges = || {
+            hull.edges().iter().filter_map(|e| {
+                let [a, b] = e.vertices;
+                ((a as usize) < n && (b as usize) < n && a != b).then_some((a as usize, b as usize))
+            })
+        };
+        let mut start = vec![0u32; n + 1];
+        for (a, b) in edges() {
+            start[a + 1] += 1;
+            start[b + 1] += 1;
+        }
+        for i in 0..n {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut raw = vec![0u32; start[n] as usize];
+        for (a, b) in edges() {
+            raw[fill[a] as usize] = b as u32;
+            fill[a] += 1;
+            raw[fill[b] as usize] = a as u32;
+            fill[b] += 1;
         }
         let mut offsets = Vec::with_capacity(n + 1);
-        let mut neighbours = Vec::new();
+        let mut neighbours = Vec::with_capacity(raw.len());
         offsets.push(0);
-        for mut a in adj {
-            a.sort_unstable();
-            a.dedup();
-            neighbours.extend_from_slice(&a);
+        for i in 0..n {
+            let row = &mut raw[start[i] as usize..start[i + 1] as usize];
+            row.sort_unstable();
+            let mut last = u32::MAX;
+            for &v in row.iter() {
+                if v != last {
+                    neighbours.push(v);
+                    last = v;
+                }
+            }
             offsets.push(neighbours.len() as u32);
         }
         let scan = |dir: Vector| {
@@ -226,10 +329,20 @@ pub(crate) struct Hull {
 }
 
 impl Hull {
-    /// The hull of `pts`. Errors with [`ModelError::Geometry`] naming `field` when the points
-    /// span no volume.
-    pub(crate) fn new(field: &str, pts: &[[f64; 3]]) -> Result<Self, ModelError> {
-        let hull = convex_hull(pts).ok_or_else(|| ModelError::Geometry {
+    /// The hull of `pts`, from its triangles when the model file gives them (checked by
+    /// validation; building the hull from scratch is most of a model's load time), else by
+    /// parry's hull builder. Errors with [`ModelError::Geometry`] naming `field` when the points
+    /// span no volume or parry rejects the triangles.
+    pub(crate) fn new(
+        field: &str,
+        pts: &[[f64; 3]],
+        triangles: Option<&[[u32; 3]]>,
+    ) -> Result<Self, ModelError> {
+        let hull = match triangles {
+            Some(t) => hull_from_triangles(pts, t),
+            None => convex_hull(pts),
+        };
+        let hull = hull.ok_or_else(|| ModelError::Geometry {
             field: field.into(),
             reason: "the points are coplanar or degenerate (no volume)".into(),
         })?;
@@ -287,6 +400,55 @@ pub(crate) fn ellipsoid_points(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A hull's vertices and parry's own outward triangles of them.
+    fn points_and_triangles(seed: u64, n: usize) -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
+        let mut rng = crate::synthetic::SplitMix64::new(seed);
+        let pts = ellipsoid_points(&mut rng, n, [0.04, 0.02, 0.03]);
+        let v: Vec<Vector> = pts.iter().map(|p| Vector::new(p[0], p[1], p[2])).collect();
+        let (verts, tris) = parry3d_f64::transformation::convex_hull(&v);
+        (verts.iter().map(|p| [p.x, p.y, p.z]).collect(), tris)
+    }
+
+    #[test]
+    fn a_hull_from_its_triangles_equals_the_built_one() {
+        let (pts, tris) = points_and_triangles(11, 120);
+        assert_eq!(check_triangles(&pts, &tris), Ok(()));
+        let built = Hull::new("h", &pts, None).unwrap();
+        let given = Hull::new("h", &pts, Some(&tris)).unwrap();
+        assert_eq!(built.shape.points, given.shape.points);
+        assert_eq!(built.shape.neighbours, given.shape.neighbours);
+        assert_eq!((built.radius, built.inradius), (given.radius, given.inradius));
+    }
+
+    #[test]
+    fn bad_triangles_are_named() {
+        let (pts, tris) = points_and_triangles(12, 60);
+        let fails = |p: &[[f64; 3]], t: &[[u32; 3]], says: &str| {
+            let e = check_triangles(p, t).unwrap_err();
+            assert!(e.contains(says), "{e:?} should say {says:?}");
+        };
+        fails(&pts, &tris[1..], "triangles on a closed hull");
+        let mut t = tris.clone();
+        t[0] = [t[0][0], t[0][2], t[0][1]];
+        fails(&pts, &t, "edge");
+        let mut t = tris.clone();
+        t[3][1] = pts.len() as u32;
+        fails(&pts, &t, "names point");
+        // Every triangle flipped: closed and wound one way, but inward.
+        let t: Vec<[u32; 3]> = tris.iter().map(|t| [t[0], t[2], t[1]]).collect();
+        fails(&pts, &t, "in front of triangle");
+        // A vertex pulled inside: the surface is no longer convex.
+        let mut p = pts.clone();
+        p[0] = [0.0; 3];
+        fails(&p, &tris, "in front of triangle");
+        // Two triangles swapped for two others over the same four points keep the count but
+        // leave edges without their reverse.
+        let mut t = tris.clone();
+        t.swap_remove(0);
+        t.push([tris[1][0], tris[1][2], tris[1][1]]);
+        fails(&pts, &t, "edge");
+    }
 
     #[test]
     fn climbing_support_equals_a_full_scan() {

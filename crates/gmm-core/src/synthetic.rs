@@ -142,6 +142,7 @@ pub fn toy_geometry(dout: usize) -> GeometrySpec {
     let mut links = vec![LinkSpec {
         name: "palm".into(),
         hulls: vec![box_points([0.0, 0.0, -0.02], [0.04, 0.04, 0.02])],
+        triangles: vec![],
     }];
     let mut joints = Vec::new();
     let mut fingertips = Vec::new();
@@ -158,10 +159,12 @@ pub fn toy_geometry(dout: usize) -> GeometrySpec {
         links.push(LinkSpec {
             name: format!("f{f}_proximal"),
             hulls: vec![box_points([0.0, 0.0, 0.035], [0.01, 0.01, 0.035])],
+            triangles: vec![],
         });
         links.push(LinkSpec {
             name: format!("f{f}_distal"),
             hulls: vec![box_points([0.0, 0.0, 0.025], [0.008, 0.008, 0.025])],
+            triangles: vec![],
         });
         let spread = match f {
             0 => JointValue::Output(0),
@@ -225,6 +228,7 @@ pub fn toy_geometry(dout: usize) -> GeometrySpec {
         object: ObjectSpec {
             name: "cube".into(),
             hulls: vec![box_points([0.0; 3], [0.05; 3])],
+            triangles: vec![],
         },
     }
 }
