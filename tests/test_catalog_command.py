@@ -229,6 +229,14 @@ def test_bad_mesh_fails_alone_and_bad_input_exits_2(tmp_path, capsys):
     entry = load_index(out)["objects"][0]
     assert entry["status"] == "failed" and "broken" in entry["error"]
     assert "graspgmm catalog: broken: failed:" in err
+    # A 2 mm sphere: the generator finds a few pinches, too few to fit; the entry says why.
+    (tmp_path / "tiny.json").write_text(json.dumps({"sphere": {"scale": 0.02}}))
+    args = ["--no-ray", "--workers", "1", "--no-progress", *SIZES]
+    opts = ["--options", str(tmp_path / "tiny.json")]
+    assert main(["catalog", "sphere", "--hand", "barrett", "--out", str(out), *opts, *args]) == 1
+    tiny = {e["name"]: e for e in load_index(out)["objects"]}["sphere"]
+    assert tiny["status"] == "failed" and "too small or too large" in tiny["error"], tiny
+    capsys.readouterr()
     assert main(["catalog", "nothing_here", "--hand", "barrett", "--out", str(out)]) == 2
     assert "neither a built-in object" in capsys.readouterr().err
     (tmp_path / "other.json").write_text("{}")

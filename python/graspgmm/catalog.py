@@ -26,6 +26,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from graspgmm.errors import TooFewGraspsError
 from graspgmm.outputs import sha256_file, write_json
 from graspgmm.parallel import ClusterError
 from graspgmm.pipeline import (
@@ -394,10 +395,10 @@ def _check_object(spec) -> None:
 
 def _why(exc: BaseException, spec, size: int) -> str:
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-    if "holds no grasps" in text:
+    if isinstance(exc, TooFewGraspsError):
         return (
-            f"no force-closure grasp among {size} candidates: the object is too small or too "
-            f"large for this hand at scale {spec.scale:g}, or needs more candidates"
+            f"{text}: too few force-closure grasps among {size} candidates; the object is too "
+            f"small or too large for this hand at scale {spec.scale:g}, or needs more candidates"
         )
     return text
 

@@ -43,6 +43,7 @@ import numpy as np
 
 import graspgmm
 from graspgmm.console import stdout_to_stderr
+from graspgmm.errors import TooFewGraspsError
 from graspgmm.fitting.em import DEFAULT_N_INIT, DEFAULT_REG_COVAR
 from graspgmm.fitting.features import DEFAULT_ENCODING
 from graspgmm.outputs import json_clean, sha256_file, write_json
@@ -514,7 +515,7 @@ def fit(data: Path, out: Path, settings: FitSettings) -> tuple[dict, object]:
 
     ds = GraspDataset.load(data)
     if len(ds) == 0:
-        raise PipelineError(f"{data} holds no grasps; generate more candidates")
+        raise TooFewGraspsError(f"{data} holds no grasps; generate more candidates")
     success = settings.components == "success"
     t0 = time.perf_counter()
     result = fit_sweep(ds, data, settings)

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 import graspgmm
-from graspgmm.errors import FittingError
+from graspgmm.errors import FittingError, TooFewGraspsError
 from graspgmm.fitting.em import (
     DEFAULT_K_RANGE,
     DEFAULT_K_STEP,
@@ -250,7 +250,7 @@ def fit_dataset(
     n, d = x.shape
     one = n_parameters(1, d)
     if n < max(one, n_folds):
-        raise FittingError(
+        raise TooFewGraspsError(
             f"the dataset is too small: {n} grasps, fewer than the {one} parameters of a single "
             f"full-covariance Gaussian in {d} dimensions"
         )
