@@ -339,14 +339,23 @@ def test_components_whose_planned_grasps_drop_the_object_are_pruned(trained) -> 
     assert 0 < expect.sum() < 6  # both verdicts occur on this data
     pruned, record = prune_by_lift(model, data, 10, min_success=1.0, min_landings=1)
     assert record["judge"] == "lift" and record["seed"] == LIFT_SEED
-    assert record["rounds"] == [
-        {
-            "components": 6,
-            "success": lifted["summary"]["success_rate"],
-            "dropped": np.flatnonzero(expect).tolist(),
-            "lift": lifted["summary"]["lift_rate"],
-        }
-    ]
+    (rd,) = record["rounds"]
+    good = (plan[:, :3] > 0).all(axis=1)
+    assert {k: rd[k] for k in ("components", "success", "dropped", "lift_landings")} == {
+        "components": 6,
+        "success": lifted["summary"]["success_rate"],
+        "dropped": np.flatnonzero(expect).tolist(),
+        "lift_landings": int(good.sum()),
+    }
+    # Every component must hold all its landings: a failed execution settles it unheld, so
+    # only the components whose landings all succeeded are tested, all of them.
+    all_good = np.bincount(comp, weights=~good, minlength=6) == 0
+    assert rd["lift_tests"] == int((good & all_good[comp]).sum())
+    # At half the bar the verdicts are those of testing every landing, for fewer tests.
+    half = (landed >= 1) & (np.bincount(comp, weights=held, minlength=6) < 0.5 * landed)
+    _, rec_half = prune_by_lift(model, data, 10, min_success=0.5, min_landings=1, rounds=1)
+    assert rec_half["rounds"][0]["dropped"] == np.flatnonzero(half).tolist()
+    assert rec_half["rounds"][0]["lift_tests"] < good.sum()
     assert pruned.n_components == 6 - expect.sum()
     np.testing.assert_allclose(pruned.means, model.means[~expect])
     assert pruned.metadata["components_lift"] == record

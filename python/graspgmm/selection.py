@@ -16,9 +16,10 @@ from graspgmm.evaluation.evaluate import (
     planned_runs,
     planned_success,
 )
+from graspgmm.parallel import in_process
 from graspgmm.poses import mean_grasps
 from graspgmm.scenario import DEFAULT_MAX_PENETRATION, ExecutorSpec
-from graspgmm.sim.judge import EXEC_COLUMNS, execute_all, passes_criteria
+from graspgmm.sim.judge import EXEC_COLUMNS, Executor, execute_all, passes_criteria
 
 __all__ = [
     "LIFT_SEED",
@@ -662,6 +663,7 @@ def prune_by_landing(
         "rounds": [],
     }
     for r in range(int(rounds) if queries else 0):
+        # The lift tests come after, only as many as the verdicts need (_lift_verdicts).
         run = planned_success(
             model=model,
             dataset=dataset_path,
@@ -669,13 +671,14 @@ def prune_by_landing(
             seed=int(seed) + r,
             workers=workers,
             progress=progress,
-            lift=lift,
             **kwargs,
         )
         pq = run["per_query"]
         k = model.n_components
-        ok = pq["plan"][:, EXEC_COLUMNS["lift"]] > 0 if lift else passes_criteria(pq["plan"])
+        ok = passes_criteria(pq["plan"])
         landed = np.bincount(pq["plan_component"], minlength=k)
+        if lift:
+            ok, tests = _lift_verdicts(run, ok, k, min_success, min_landings, workers, progress)
         good = np.bincount(pq["plan_component"], weights=ok, minlength=k)
         # success < min_success  <=>  good < min_success * landed (no division by zero)
         bad = (landed >= min_landings) & (good < min_success * landed)
@@ -687,7 +690,7 @@ def prune_by_landing(
             "dropped": np.flatnonzero(bad).tolist(),
         }
         if lift:
-            rd["lift"] = float(run["summary"]["lift_rate"])
+            rd.update(tests)
         record["rounds"].append(rd)
         if not bad.any():
             break
@@ -695,6 +698,78 @@ def prune_by_landing(
     md = dict(model.metadata)
     md[key] = record
     return subset_model(model, np.ones(model.n_components, dtype=bool), md), record
+
+
+def _lift_verdicts(
+    run: dict, ok: np.ndarray, k: int, min_success: float, min_landings: int, workers, progress
+) -> tuple[np.ndarray, dict]:
+    """Lift-test a round's good landings, component by component, only until each verdict of
+    :func:`prune_by_landing` is settled; the verdicts equal those of testing every landing.
+
+    A component with ``L`` landings is kept when at least ``h = ⌈min_success · L⌉`` of them
+    hold (for integers, ``held ≥ m L  ⇔  held ≥ ⌈m L⌉``). So each pass tests, in query order,
+    the next ``h − held`` untested good landings of every open component: it is kept once
+    ``held`` reaches ``h``, dropped once the untested ones cannot make up the gap, and a
+    component below ``min_landings`` needs no test. A lift test depends only on its grasp (a
+    fresh world each), so the order and batching change no result.
+
+    Returns
+    -------
+    held : ndarray, shape (queries,), bool
+        True for a landing that was tested and held (untested ones count as not held: their
+        component's verdict is settled either way).
+    record : dict
+        ``lift_tests`` (run), ``lift_landings`` (good landings an exhaustive pass would test)
+        and ``lift_held`` (share of the tests that held).
+    """
+    import math
+
+    pq = run["per_query"]
+    comp = pq["plan_component"]
+    landed = np.bincount(comp, minlength=k)
+    held = np.zeros(len(ok), dtype=bool)
+    tested = np.zeros(len(ok), dtype=bool)
+    need = np.array([math.ceil(min_success * n) for n in landed])
+    queue = [np.flatnonzero(ok & (comp == c)) for c in range(k)]
+    open_ = landed >= min_landings
+    spec, ex = run["spec"], None
+    try:
+        while True:
+            batch = []
+            for c in np.flatnonzero(open_):
+                gap = need[c] - int(held[comp == c].sum())
+                left = queue[c][~tested[queue[c]]]
+                if gap <= 0 or len(left) < gap:
+                    open_[c] = False  # kept, or dropped: the verdict is settled
+                else:
+                    batch.extend(left[:gap].tolist())
+            if not batch:
+                break
+            idx = np.asarray(sorted(batch))
+            if ex is None and in_process(workers):
+                ex = Executor(spec)
+            rows = execute_all(
+                spec,
+                pq["plan_pose"][idx],
+                pq["plan_joints"][idx],
+                workers,
+                progress,
+                f"{spec.hand} lift tests",
+                ex,
+                np.ones(len(idx), dtype=bool),
+            )
+            tested[idx] = True
+            held[idx] = rows[:, EXEC_COLUMNS["lift"]] > 0
+    finally:
+        if ex is not None:
+            ex.close()
+    n = int(tested.sum())
+    record = {
+        "lift_tests": n,
+        "lift_landings": int(ok.sum()),
+        "lift_held": float(held.sum() / n) if n else None,
+    }
+    return held, record
 
 
 def prune_by_lift(model, dataset_path, queries: int, seed: int = LIFT_SEED, **kwargs) -> tuple:

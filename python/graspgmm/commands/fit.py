@@ -432,11 +432,13 @@ def _fit_by_success(args: argparse.Namespace) -> int:
             print(f"  {i:<7d}{rd['components']:<12d}{rd['success']:7.1%}  {len(rd['dropped'])}")
     lifted = model.metadata.get("components_lift")
     if lifted:
-        print("lift     components  success  lift  dropped")
+        print("lift     components  success  lift tests  held  dropped")
         for i, rd in enumerate(lifted["rounds"]):
+            tests = f"{rd['lift_tests']}/{rd['lift_landings']}"
+            held = "-" if rd["lift_held"] is None else f"{rd['lift_held']:.0%}"
             print(
-                f"  {i:<7d}{rd['components']:<12d}{rd['success']:7.1%}{rd['lift']:6.0%}  "
-                f"{len(rd['dropped'])}"
+                f"  {i:<7d}{rd['components']:<12d}{rd['success']:7.1%}  {tests:<10s}{held:>5s}"
+                f"  {len(rd['dropped'])}"
             )
     again = model.metadata.get("sigma_pruned")
     if again:
