@@ -24,6 +24,7 @@ from graspgmm.selection import (
     SIGMA_GRID,
     SIGMA_K_CANDIDATES,
     SUCCESS_SEED,
+    choose_k_and_sigma,
     choose_sigma,
     lift_min_hold_for,
     lift_rounds_for,
@@ -261,6 +262,16 @@ def test_sigma_is_chosen_by_success_and_travels_with_the_model(trained) -> None:
     assert light["summary"]["sigma"] == sigma
     with pytest.raises(EvaluationError, match="sigmas"):
         choose_sigma(fit, data, 6, sigma=0.5)
+    # K and σ together: every pair runs in one pool, each as choose_sigma at its K alone.
+    fit2 = fit_dataset(ds, components="cv", k_range=(4, 6), k_step=2, seed=0)
+    opts = dict(sigmas=(1.0, 0.3), queries=10, seed=3)
+    k, sg, _ = choose_k_and_sigma(fit2, data, {4: 0.5, 6: 0.6}, top=2, **opts)
+    tried = fit2.base_metadata["k_sigma"]
+    assert [t["k"] for t in tried] == [6, 4] and fit2.base_metadata["planner_sigma"] == sg
+    for t in tried:
+        _, alone = choose_sigma(fit2, data, t["k"], **opts)
+        assert t["success"] == [alone[x] for x in t["sigmas"]]
+    assert k == max(tried, key=lambda t: max(t["success"]))["k"]
 
 
 def test_components_whose_planned_grasps_fail_are_pruned(trained) -> None:

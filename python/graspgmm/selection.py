@@ -222,16 +222,34 @@ def choose_sigma(
     return _record_sigma(fit_result, scores), scores
 
 
+def _planned_rates(models: list, sigmas: list, dataset_path, kwargs: dict) -> list[float]:
+    """Success of each ``models[i]`` planned at ``sigmas[i]``, all on the same queries (seed
+    :data:`SUCCESS_SEED` unless ``kwargs`` give one) in one pool: each equals its own
+    :func:`planned_success` call (an execution depends only on its grasp), without a worker
+    pool started per call."""
+    unknown = sorted(set(kwargs) - set(PLANNED_OPTIONS) | ({"sigma"} & set(kwargs)))
+    if unknown:
+        raise EvaluationError(f"unknown option(s) {', '.join(unknown)}")
+    sig = inspect.signature(planned_success).parameters
+    opts = {k: sig[k].default for k in PLANNED_OPTIONS}
+    opts.update(seed=SUCCESS_SEED, progress=False)
+    opts.update(kwargs)
+    queries, workers = check_run_options(
+        opts["queries"], opts["workers"], opts["seed"], None, opts["max_penetration"]
+    )
+    for s in sigmas:
+        check_run_options(queries, workers, opts["seed"], s, opts["max_penetration"])
+    opts.update(queries=queries, workers=workers)
+    _, _, ds, ds_path = load_inputs(None, dataset_path, models[0])
+    runs = planned_runs(models, ds, ds_path, sigmas=sigmas, **opts)
+    return [r["summary"]["success_rate"] for r in runs]
+
+
 def _sigma_scores(model, dataset_path, sigmas, kwargs: dict) -> dict[float, float]:
-    """Success of ``model`` at each σ, on the same queries (seed :data:`SUCCESS_SEED` unless
-    ``kwargs`` give one)."""
-    opts = {"seed": SUCCESS_SEED, "progress": False, **kwargs}
-    return {
-        s: planned_success(model=model, dataset=dataset_path, sigma=s, **opts)["summary"][
-            "success_rate"
-        ]
-        for s in sigmas
-    }
+    """Success of ``model`` at each σ, on the same queries (:func:`_planned_rates`)."""
+    sigmas = list(sigmas)
+    rates = _planned_rates([model] * len(sigmas), sigmas, dataset_path, kwargs)
+    return dict(zip(sigmas, rates, strict=True))
 
 
 def _record_sigma(fit_result, scores: dict) -> float:
@@ -275,10 +293,20 @@ def choose_k_and_sigma(
     ranked = [first] + [
         kk for kk in sorted(scores, key=lambda kk: (-scores[kk], kk)) if kk != first
     ]
-    tried = []
-    for kk in ranked[: max(1, int(top))]:
-        _, sc = choose_sigma(fit_result, dataset_path, kk, sigmas, **kwargs)
-        tried.append((kk, sc))
+    if "sigma" in kwargs:
+        raise EvaluationError("choose_k_and_sigma: pass the candidates as `sigmas`, not `sigma`")
+    sigmas = sorted({float(s) for s in sigmas}, reverse=True)
+    if not sigmas:
+        raise EvaluationError("choose_k_and_sigma: no sigma to evaluate")
+    # Every (K, σ) pair in one pool: as choose_sigma for each K, on the same queries.
+    fit_result.base_metadata.pop("planner_sigma", None)
+    top_k = ranked[: max(1, int(top))]
+    models = [fit_result.model_for(kk) for kk in top_k for _ in sigmas]
+    rates = _planned_rates(models, sigmas * len(top_k), dataset_path, kwargs)
+    tried = [
+        (kk, dict(zip(sigmas, rates[i * len(sigmas) : (i + 1) * len(sigmas)], strict=True)))
+        for i, kk in enumerate(top_k)
+    ]
     # max() keeps the first of equal pairs: the better K at σ = 1, then the larger σ.
     k, sc = max(tried, key=lambda t: max(t[1].values()))
     sigma = _record_sigma(fit_result, sc)  # the last choose_sigma recorded another K's

@@ -638,26 +638,38 @@ def planned_success(
 
 
 def planned_runs(
-    models: list, ds, ds_path: Path, *, queries: int, workers: int, progress: bool, **opts
+    models: list,
+    ds,
+    ds_path: Path,
+    *,
+    queries: int,
+    workers: int,
+    progress: bool,
+    sigmas: list | None = None,
+    **opts,
 ) -> list[dict]:
     """:func:`planned_success` of several models of one dataset on the same queries.
 
     The queries are sampled once and every model's grasps go through one :func:`execute_all`
     (one worker pool, one progress bar); an execution depends only on its pose and joints,
-    so each result equals a separate :func:`planned_success` call.
+    so each result equals a separate :func:`planned_success` call. ``sigmas`` (one per
+    model) replaces ``opts["sigma"]`` model by model: one model at several σ is several runs.
     """
     check, lift = opts["check_geometry"], opts.pop("lift", False)
     models = with_geometry(models, ds.metadata, check)
+    sigmas = [opts["sigma"]] * len(models) if sigmas is None else list(sigmas)
+    if len(sigmas) != len(models):
+        raise EvaluationError(f"planned_runs: {len(sigmas)} sigmas for {len(models)} models")
     planners = [
         make_planner(
             m,
-            opts["sigma"],
+            sg,
             check,
             opts["max_attempts"],
             opts["max_penetration"],
             opts["backoff_steps"],
         )
-        for m in models
+        for m, sg in zip(models, sigmas, strict=True)
     ]
     spec = ExecutorSpec.from_metadata(ds.metadata, opts["max_penetration"])
     ex = Executor(spec)
