@@ -8,7 +8,10 @@ by ``setup(setup_arg)``, not once per chunk.
 Where the chunks run
 --------------------
 - ``workers == 1``: in this process, one after another;
-- ``workers > 1``: a pool of ``workers`` spawned processes (PyBullet clients must not be forked);
+- ``workers > 1``: a pool of ``workers`` spawned processes (PyBullet clients must not be forked),
+  started per call, or inside :func:`reused_pools` kept from call to call while the setup and
+  its argument stay the same (a fit's selection makes dozens of calls; each new pool costs
+  about a second of imports and scene building);
 - inside :func:`ray_tasks`: every chunk is a Ray task, whatever ``workers`` says, on the local
   Ray the block started or the cluster it joined. A Ray worker process keeps the state of the
   last two setups it saw (keyed by the SHA-256 of the pickled setup and argument), so chunks
@@ -24,6 +27,7 @@ import hashlib
 import multiprocessing as mp
 import os
 import pickle
+import threading
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -37,6 +41,7 @@ __all__ = [
     "map_unordered",
     "ray_cpus",
     "ray_tasks",
+    "reused_pools",
     "using_ray",
 ]
 
@@ -48,6 +53,9 @@ RAY_STATES_KEPT = 2
 _RAY_ACTIVE = False  # set by ray_tasks() for the process that drives the work
 _POOL_STATE: Any = None  # a pool worker's state, set once by its initializer
 _RAY_STATES: OrderedDict[str, Any] = OrderedDict()  # a Ray worker's states by setup key
+# Per thread (the catalogue drives objects from threads): reused_pools() depth, and the pool
+# kept as (key, pool).
+_LOCAL = threading.local()
 
 
 class ClusterError(RuntimeError):
@@ -117,6 +125,46 @@ def ray_tasks(address: str | None = None, *, num_cpus: int | None = None) -> Ite
         ray.shutdown()
 
 
+@contextmanager
+def reused_pools() -> Iterator[None]:
+    """Inside the block, :func:`map_unordered` keeps its process pool from one call to the
+    next while ``workers``, ``setup`` and ``setup_arg`` stay the same (per thread); the pool
+    is closed when the outermost block ends. A worker's state is built once for the block, so
+    it must not depend on files that change inside it. Results are as without it."""
+    depth = getattr(_LOCAL, "depth", 0)
+    _LOCAL.depth = depth + 1
+    try:
+        yield
+    finally:
+        _LOCAL.depth = depth
+        kept = getattr(_LOCAL, "pool", None)
+        if depth == 0 and kept is not None:
+            _LOCAL.pool = None
+            kept[1].terminate()
+            kept[1].join()
+
+
+def _setup_key(setup, setup_arg) -> str:
+    return hashlib.sha256(pickle.dumps((setup, setup_arg))).hexdigest()
+
+
+def _kept_pool(workers: int, setup, setup_arg):
+    """The thread's kept pool for this setup, started (and the previous one closed) if
+    needed."""
+    key = (workers, _setup_key(setup, setup_arg))
+    kept = getattr(_LOCAL, "pool", None)
+    if kept is not None and kept[0] == key:
+        return kept[1]
+    if kept is not None:
+        kept[1].terminate()
+        kept[1].join()
+    pool = mp.get_context("spawn").Pool(
+        workers, initializer=_pool_init, initargs=(setup, setup_arg)
+    )
+    _LOCAL.pool = (key, pool)
+    return pool
+
+
 def map_unordered(
     fn: Callable[[Any, Any], Any],
     items: Iterable[Any],
@@ -153,6 +201,9 @@ def map_unordered(
         state = setup(setup_arg) if setup is not None else None
         for item in todo:
             yield fn(state, item)
+    elif getattr(_LOCAL, "depth", 0) > 0:
+        pool = _kept_pool(workers, setup, setup_arg)
+        yield from pool.imap_unordered(_pool_call, [(fn, item) for item in todo])
     else:
         ctx = mp.get_context("spawn")  # PyBullet clients must not be forked
         with ctx.Pool(
@@ -234,7 +285,7 @@ def _map_ray(fn, todo: Sequence[Any], setup, setup_arg) -> Iterator[Any]:
     import ray
     from ray.exceptions import RayError, RayTaskError
 
-    key = hashlib.sha256(pickle.dumps((setup, setup_arg))).hexdigest()
+    key = _setup_key(setup, setup_arg)
     remote = _remote_chunk()
     pending: list = []
     try:

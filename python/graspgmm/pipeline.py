@@ -47,6 +47,7 @@ from graspgmm.errors import TooFewGraspsError
 from graspgmm.fitting.em import DEFAULT_N_INIT, DEFAULT_REG_COVAR
 from graspgmm.fitting.features import DEFAULT_ENCODING
 from graspgmm.outputs import json_clean, sha256_file, write_json
+from graspgmm.parallel import reused_pools
 from graspgmm.selection import (
     DEFAULT_SUCCESS_K_RANGE,
     DEFAULT_SUCCESS_K_STEP,
@@ -509,6 +510,7 @@ def fit_sweep(ds, data: Path, settings: FitSettings):
     return result
 
 
+@reused_pools()  # the selection's dozens of execution batches share one worker pool
 def fit(data: Path, out: Path, settings: FitSettings) -> tuple[dict, object]:
     """Fit the model of the dataset ``data`` into ``out``; returns (record, FitResult)."""
     from graspgmm.dataset import GraspDataset
@@ -614,6 +616,7 @@ def core_batch_us(model_path: Path, data: Path, n: int, seed: int, check: bool) 
     return float(best)
 
 
+@reused_pools()
 def evaluate(model: Path, data: Path, out: Path, settings: EvalSettings) -> dict:
     """Evaluate ``model`` and write its summary to ``out``; returns the summary."""
     from graspgmm.evaluation.evaluate import evaluate as run_evaluation
