@@ -272,6 +272,13 @@ def test_sigma_is_chosen_by_success_and_travels_with_the_model(trained) -> None:
         _, alone = choose_sigma(fit2, data, t["k"], **opts)
         assert t["success"] == [alone[x] for x in t["sigmas"]]
     assert k == max(tried, key=lambda t: max(t["success"]))["k"]
+    # K scored at σ = 1 by success_scores: those runs are reused, with the same outcome.
+    fit2.base_metadata.pop("planner_sigma")  # as fit_model_by_success: K at the default 1
+    real = success_scores(fit2, data, queries=10, seed=3)
+    choose_k_and_sigma(fit2, data, real, top=2, **opts)
+    measured = fit2.base_metadata["k_sigma"]
+    choose_k_and_sigma(fit2, data, real, top=2, scores_sigma=1.0, **opts)
+    assert fit2.base_metadata["k_sigma"] == measured
 
 
 def test_components_whose_planned_grasps_fail_are_pruned(trained) -> None:

@@ -270,7 +270,13 @@ SIGMA_K_CANDIDATES = 3
 
 
 def choose_k_and_sigma(
-    fit_result, dataset_path, scores: dict, sigmas=SIGMA_GRID, top=SIGMA_K_CANDIDATES, **kwargs
+    fit_result,
+    dataset_path,
+    scores: dict,
+    sigmas=SIGMA_GRID,
+    top=SIGMA_K_CANDIDATES,
+    scores_sigma: float | None = None,
+    **kwargs,
 ) -> tuple[int, float, dict]:
     """K and σ together: σ by :func:`choose_sigma` for each of the ``top`` K that scored best
     at σ = 1 (``scores``, from :func:`success_scores`), then the pair with the highest success.
@@ -279,6 +285,10 @@ def choose_k_and_sigma(
     models of few, so the best K at σ = 1 need not be the best pair. Ties keep the better K at
     σ = 1. The winner's σ is the model's (``planner_sigma``, ``sigma_success``); metadata
     ``k_sigma``: the K tried and their σ scores.
+
+    ``scores_sigma``: the σ ``scores`` were measured at by :func:`success_scores` with the
+    same options and models; that σ's runs are then taken from ``scores`` instead of run
+    again. None (default): every pair is run.
 
     Returns
     -------
@@ -301,12 +311,14 @@ def choose_k_and_sigma(
     # Every (K, σ) pair in one pool: as choose_sigma for each K, on the same queries.
     fit_result.base_metadata.pop("planner_sigma", None)
     top_k = ranked[: max(1, int(top))]
-    models = [fit_result.model_for(kk) for kk in top_k for _ in sigmas]
-    rates = _planned_rates(models, sigmas * len(top_k), dataset_path, kwargs)
-    tried = [
-        (kk, dict(zip(sigmas, rates[i * len(sigmas) : (i + 1) * len(sigmas)], strict=True)))
-        for i, kk in enumerate(top_k)
-    ]
+    known = None if scores_sigma is None else float(scores_sigma)
+    pairs = [(kk, sg) for kk in top_k for sg in sigmas if sg != known]
+    rates = _planned_rates(
+        [fit_result.model_for(kk) for kk, _ in pairs], [sg for _, sg in pairs], dataset_path, kwargs
+    )
+    measured = dict(zip(pairs, rates, strict=True))
+    measured.update({(kk, known): scores[kk] for kk in top_k if known in sigmas})
+    tried = [(kk, {sg: measured[(kk, sg)] for sg in sigmas}) for kk in top_k]
     # max() keeps the first of equal pairs: the better K at σ = 1, then the larger σ.
     k, sc = max(tried, key=lambda t: max(t[1].values()))
     sigma = _record_sigma(fit_result, sc)  # the last choose_sigma recorded another K's
@@ -394,7 +406,11 @@ def fit_model_by_success(
     lap("k_success")
     if sigmas is not None:
         opts = {k_: v for k_, v in kwargs.items() if k_ not in ("ks", "validate", "sigma")}
-        k, _, _ = choose_k_and_sigma(fit_result, dataset_path, scores, sigmas, **opts)
+        # K was scored at kwargs' σ, or the planner's default 1 (planner_sigma was dropped).
+        at = kwargs.get("sigma") or 1.0
+        k, _, _ = choose_k_and_sigma(
+            fit_result, dataset_path, scores, sigmas, scores_sigma=at, **opts
+        )
         lap("k_sigma")
     sig = inspect.signature(planned_success).parameters
     fit_result.base_metadata["k_success"] = {
