@@ -156,14 +156,8 @@ def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, flo
         raise EvaluationError(
             f"success_scores: K = {missing} not fitted (the sweep has {fits.ks.tolist()})"
         )
-    sig = inspect.signature(planned_success).parameters
-    opts = {k: sig[k].default for k in PLANNED_OPTIONS}
-    opts.update(seed=SUCCESS_SEED, progress=False)
-    opts.update(kwargs)
-    queries, workers = check_run_options(
-        opts["queries"], opts["workers"], opts["seed"], opts["sigma"], opts["max_penetration"]
-    )
-    opts.update(queries=queries, workers=workers)
+    opts = _planned_options(kwargs, [kwargs.get("sigma")])
+    workers = opts["workers"]
     if validate:
         validate_components(
             fit_result,
@@ -176,9 +170,9 @@ def success_scores(fit_result, dataset_path, ks=None, **kwargs) -> dict[int, flo
     else:
         fit_result.component_masks.clear()
     models = [fit_result.model_for(k) for k in ks]
-    _, _, ds, ds_path = load_inputs(None, dataset_path, models[0])
-    runs = planned_runs(models, ds, ds_path, **opts)
-    return {k: r["summary"]["success_rate"] for k, r in zip(ks, runs, strict=True)}
+    sigma = opts.pop("sigma")
+    rates = _planned_rates(models, [sigma] * len(ks), dataset_path, opts)
+    return dict(zip(ks, rates, strict=True))
 
 
 #: The planner thresholds :func:`choose_sigma` tries, the paper's first.
@@ -230,19 +224,26 @@ def _planned_rates(models: list, sigmas: list, dataset_path, kwargs: dict) -> li
     unknown = sorted(set(kwargs) - set(PLANNED_OPTIONS) | ({"sigma"} & set(kwargs)))
     if unknown:
         raise EvaluationError(f"unknown option(s) {', '.join(unknown)}")
+    opts = _planned_options(kwargs, sigmas)
+    opts.pop("sigma")
+    _, _, ds, ds_path = load_inputs(None, dataset_path, models[0])
+    runs = planned_runs(models, ds, ds_path, sigmas=sigmas, sigma=None, **opts)
+    return [r["summary"]["success_rate"] for r in runs]
+
+
+def _planned_options(kwargs: dict, sigmas: list) -> dict:
+    """:func:`planned_success`'s options at their defaults (seed :data:`SUCCESS_SEED`, no
+    progress bar) with ``kwargs`` over them, checked, each of ``sigmas`` too."""
     sig = inspect.signature(planned_success).parameters
     opts = {k: sig[k].default for k in PLANNED_OPTIONS}
     opts.update(seed=SUCCESS_SEED, progress=False)
     opts.update(kwargs)
-    queries, workers = check_run_options(
-        opts["queries"], opts["workers"], opts["seed"], None, opts["max_penetration"]
-    )
-    for s in sigmas:
-        check_run_options(queries, workers, opts["seed"], s, opts["max_penetration"])
+    for s in sigmas or [None]:
+        queries, workers = check_run_options(
+            opts["queries"], opts["workers"], opts["seed"], s, opts["max_penetration"]
+        )
     opts.update(queries=queries, workers=workers)
-    _, _, ds, ds_path = load_inputs(None, dataset_path, models[0])
-    runs = planned_runs(models, ds, ds_path, sigmas=sigmas, **opts)
-    return [r["summary"]["success_rate"] for r in runs]
+    return opts
 
 
 def _sigma_scores(model, dataset_path, sigmas, kwargs: dict) -> dict[float, float]:
