@@ -105,6 +105,31 @@ def _type(driver, label: str, value: float | str) -> None:
     el.send_keys(Keys.ENTER)
 
 
+def _type_pose(driver, values: dict) -> None:
+    """Types each value, then retypes any field the page has reset since: the server's echo
+    of an earlier field's change can arrive while a later field is being typed, and it carries
+    that field's old value. A person types slower than the echo; the test checks instead."""
+
+    def held(label: str, value: float) -> bool:
+        got = _numbers(_input(driver, label).get_property("value"))
+        if got.size != 1:
+            return False
+        diff = got[0] - float(value)
+        if "deg" in label:  # -180 and 180 are one angle
+            diff = (diff + 180.0) % 360.0 - 180.0
+        return abs(diff) < 1e-4
+
+    for label, value in values.items():
+        _type(driver, label, value)
+    for _ in range(5):
+        time.sleep(1.0)  # the echoes of the typed fields arrive
+        wrong = {k: v for k, v in values.items() if not held(k, v)}
+        if not wrong:
+            return
+        for label, value in wrong.items():
+            _type(driver, label, value)
+
+
 def _hue_sat(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hue (degrees) and saturation of RGB pixels, shapes (h, w)."""
     px = rgb.astype(float) / 255.0
@@ -137,8 +162,7 @@ def test_typed_pose_shows_the_planners_grasp(
     wait.until(lambda d: _numbers(_input(d, "planned pose").get_property("value")).size == 7)
     before = _input(browser, "planned pose").get_property("value")
 
-    for label, value in TYPED.items():
-        _type(browser, label, value)
+    _type_pose(browser, TYPED)
 
     # The same poses, computed here: scipy's roll-pitch-yaw and the planner on them.
     rpy = [TYPED[k] for k in ("roll (deg)", "pitch (deg)", "yaw (deg)")]
@@ -193,8 +217,7 @@ def test_a_refused_pose_shows_an_error_and_the_page_keeps_working(
     wait.until(lambda d: any(e.is_displayed() for e in d.find_elements(By.XPATH, error)))
 
     # The server survived the callback's error: the next pose is planned as before.
-    for label, value in TYPED.items():
-        _type(browser, label, value)
+    _type_pose(browser, TYPED)
     rpy = [TYPED[k] for k in ("roll (deg)", "pitch (deg)", "yaw (deg)")]
     hand = np.r_[0.01, 0.02, 0.14, Rotation.from_euler("xyz", rpy, degrees=True).as_quat()]
     expected = (
