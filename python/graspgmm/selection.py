@@ -206,14 +206,21 @@ def choose_sigma(
     sigma : float
     scores : dict of float to float
     """
-    if "sigma" in kwargs:
-        raise EvaluationError("choose_sigma: pass the candidates as `sigmas`, not `sigma`")
-    sigmas = sorted({float(s) for s in sigmas}, reverse=True)
-    if not sigmas:
-        raise EvaluationError("choose_sigma: no sigma to evaluate")
+    sigmas = _sigma_candidates("choose_sigma", sigmas, kwargs)
     fit_result.base_metadata.pop("planner_sigma", None)
     scores = _sigma_scores(fit_result.model_for(k), dataset_path, sigmas, kwargs)
     return _record_sigma(fit_result, scores), scores
+
+
+def _sigma_candidates(who: str, sigmas, kwargs: dict) -> list[float]:
+    """The σ candidates, distinct and largest first; EvaluationError for none, or for a
+    ``sigma`` among the options (the candidates go in ``sigmas``)."""
+    if "sigma" in kwargs:
+        raise EvaluationError(f"{who}: pass the candidates as `sigmas`, not `sigma`")
+    out = sorted({float(s) for s in sigmas}, reverse=True)
+    if not out:
+        raise EvaluationError(f"{who}: no sigma to evaluate")
+    return out
 
 
 def _planned_rates(models: list, sigmas: list, dataset_path, kwargs: dict) -> list[float]:
@@ -304,11 +311,7 @@ def choose_k_and_sigma(
     ranked = [first] + [
         kk for kk in sorted(scores, key=lambda kk: (-scores[kk], kk)) if kk != first
     ]
-    if "sigma" in kwargs:
-        raise EvaluationError("choose_k_and_sigma: pass the candidates as `sigmas`, not `sigma`")
-    sigmas = sorted({float(s) for s in sigmas}, reverse=True)
-    if not sigmas:
-        raise EvaluationError("choose_k_and_sigma: no sigma to evaluate")
+    sigmas = _sigma_candidates("choose_k_and_sigma", sigmas, kwargs)
     # Every (K, σ) pair in one pool: as choose_sigma for each K, on the same queries.
     fit_result.base_metadata.pop("planner_sigma", None)
     top_k = ranked[: max(1, int(top))]
@@ -496,11 +499,7 @@ def rechoose_sigma(model, dataset_path, sigmas=SIGMA_GRID, **kwargs) -> tuple:
     EvaluationError
         ``sigma`` among the options, no candidate, or bad options of :func:`planned_success`.
     """
-    if "sigma" in kwargs:
-        raise EvaluationError("rechoose_sigma: pass the candidates as `sigmas`, not `sigma`")
-    candidates = {float(s) for s in sigmas}
-    if not candidates:
-        raise EvaluationError("rechoose_sigma: no sigma to evaluate")
+    candidates = set(_sigma_candidates("rechoose_sigma", sigmas, kwargs))
     current = float(model.metadata.get("planner_sigma", 1.0))
     grid = sorted(candidates | {current}, reverse=True)
     scores = _sigma_scores(model, dataset_path, grid, kwargs)
