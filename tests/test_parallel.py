@@ -30,8 +30,12 @@ def test_reused_pools_keep_workers_while_the_setup_stays_the_same():
         other, v3 = _run(20)
         after_other, _ = _run(20)
     assert v1 == v2 == values and v3 == list(range(20, 26))
-    assert again <= first and inner <= first  # the same worker processes
-    assert not other & first and after_other <= other  # a new setup: a new pool, then kept
+    # A call may hand all its items to one worker, so the calls are compared by the processes
+    # they saw together: three calls on fresh pools would see at least three.
+    kept = first | again | inner
+    assert len(kept) <= 2  # the same two worker processes
+    kept_other = other | after_other
+    assert len(kept_other) <= 2 and not kept_other & kept  # a new setup: a new pool, kept
     # The block's end closed the pool: a later call starts its own.
     later, _ = _run(20)
-    assert not later & other
+    assert not later & kept_other
